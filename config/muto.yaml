@@ -1,0 +1,147 @@
+# Robot configuration: Yahboom Muto class 18-DoF hexapod.
+#
+# Hand-written and commented; no tool ever rewrites this file. Machine-written
+# calibration (servo offsets, IMU bias) lives in a separate file, see
+# `calibration_file` below.
+#
+# Units are in the key names (_mm, _deg, _s, _hz, _kg ...). Angles are model
+# joint angles unless said otherwise (see docs/conventions.md):
+#   coxa  + = leg swings counter-clockwise seen from above (about body +z)
+#   femur + = femur goes down   (vendor convention)
+#   tibia + = knee opens, foot moves outward (vendor convention)
+# All-zero pose: coxa straight out, femur horizontal, tibia straight down.
+# Items marked VERIFY ON ROBOT are not settled by any source.
+schema_version: 1
+name: muto
+
+geometry:
+  # Vendor library geometry (muto_hexapod_lib 1.2.3). The paper rounds the
+  # links to 50 / 75 / 140 mm.
+  coxa_axis_offset_mm: 27.5   # body mount point -> coxa rotation axis, along the leg yaw
+  coxa_mm: 50.59              # coxa axis -> femur axis
+  femur_mm: 72.60             # femur axis -> tibia axis
+  tibia_mm: 134.5             # tibia axis -> foot centre
+  foot_radius_mm: 6.0         # rubber foot, used by the simulator
+  # Body frame {c}: +x right, +y forward, +z up, origin at the body centre in
+  # the plane of the coxa joints. yaw_deg is the direction the leg points in
+  # the all-zero pose, counter-clockwise from +x. Corner legs point 45 deg off
+  # the lateral axis (the yaw that reproduces the vendor's corner foot radius).
+  legs:
+    - {name: RF, mount_mm: [31.12, 83.07], yaw_deg: 45}
+    - {name: RM, mount_mm: [53.4, 0.0], yaw_deg: 0}
+    - {name: RR, mount_mm: [31.12, -83.07], yaw_deg: -45}
+    - {name: LR, mount_mm: [-31.12, -83.07], yaw_deg: -135}
+    - {name: LM, mount_mm: [-53.4, 0.0], yaw_deg: 180}
+    - {name: LF, mount_mm: [-31.12, 83.07], yaw_deg: 135}
+
+joint_limits_deg:             # vendor library limits, model joint angles
+  coxa: [-45, 45]
+  femur: [-45, 75]
+  tibia: [-60, 60]
+
+# Standing pose (vendor): ride height ~94 mm, feet at radius ~229 mm (middle
+# legs) and ~259 mm (corner legs).
+standing_pose_deg: [0, -30, -15]
+
+servos:
+  # Servo id = leg * 3 + joint + 1 (vendor). Rows follow geometry.legs.
+  # A user reports legs 4 and 5 physically swapped: VERIFY ON ROBOT.
+  ids:
+    - [1, 2, 3]
+    - [4, 5, 6]
+    - [7, 8, 9]
+    - [10, 11, 12]
+    - [13, 14, 15]
+    - [16, 17, 18]
+  # servo command (deg) = sign * model angle (deg) + zero_deg + calibration offset
+  # Femur/tibia signs follow the vendor command convention. The coxa sign per
+  # leg is not documented: VERIFY ON ROBOT (step one coxa with
+  # `hexapod calibrate` and watch which way it turns).
+  sign:
+    coxa: [1, 1, 1, 1, 1, 1]
+    femur: [1, 1, 1, 1, 1, 1]
+    tibia: [1, 1, 1, 1, 1, 1]
+  zero_deg:
+    coxa: [0, 0, 0, 0, 0, 0]
+    femur: [0, 0, 0, 0, 0, 0]
+    tibia: [0, 0, 0, 0, 0, 0]
+  command_range_deg: [-90, 90]   # int8 degrees accepted by the 0x41 / 0x40 frames
+  resolution_deg: 1.0            # the bus takes whole degrees
+  stall_torque_nm: 3.4           # 35 kg.cm class
+  no_load_speed_dps: 400         # ~0.15 s / 60 deg at 7.4 V (datasheet class figure)
+
+# Machine-written calibration (servo offsets, IMU bias/level). Relative paths
+# are relative to this file. Missing file = all offsets zero.
+calibration_file: muto.calibration.yaml
+
+imu:
+  # Rotation from the IMU chip frame to the body frame {c}, as a 3x3 matrix
+  # whose rows are the body x, y, z axes expressed in chip axes.
+  # VERIFY ON ROBOT (depends on how the board is mounted).
+  chip_to_body: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
+  rate_hz: 200
+  accel_range_g: 4
+  gyro_range_dps: 500
+
+# Mass model. The robot mass is not published: weigh yours and edit. The
+# defaults are estimates (body with Jetson Nano, board and 2S pack).
+mass:
+  body_kg: 1.10
+  coxa_kg: 0.060     # per leg, includes the coxa servo
+  femur_kg: 0.070    # includes the femur servo
+  tibia_kg: 0.040    # includes the tibia servo
+  body_size_mm: [140, 200, 60]   # box used for the body inertia (x, y, z)
+  cog_offset_mm: [0, 0, 0]       # centre of gravity in {c}
+
+loop:
+  rate_hz: 100
+
+gait:
+  type: tripod            # tripod | wave | ripple
+  swing: bezier           # bezier | semicircle (the paper's baseline)
+  period_s: 0.8           # one full cycle (both tripods swing once)
+  duty_factor: 0.5        # fraction of the cycle a foot is in stance (tripod: 0.5)
+  swing_height_mm: 30     # h: the true maximum of the swing curve
+  max_stride_mm: 60       # s is limited to this
+  max_speed_mps: 0.12
+  max_yaw_rate_dps: 30
+  accel_mps2: 0.1         # commanded-velocity ramp (smooth start and stop)
+
+posture:
+  controller: fuzzy       # fuzzy | baseline (fixed-gain PD) | off
+  # Paper table 2: consequent levels (up, up-up, up-up-up, up-up-up-up).
+  levels:
+    kp_x: [0.05, 0.10, 0.15, 0.20]
+    kp_y: [0.20, 0.30, 0.40, 0.50]
+    kd_x: [0.05, 0.07, 0.09, 0.15]
+    kd_y: [0.05, 0.07, 0.09, 0.15]
+  # Paper table 3: level index 1..4 by (rate of error: rows --, -, 0, +, ++;
+  # error: columns --, -, 0, +, ++). Large errors -> small gains.
+  rules:
+    - [1, 2, 3, 2, 1]
+    - [2, 3, 4, 3, 2]
+    - [3, 4, 4, 4, 3]
+    - [2, 3, 4, 3, 2]
+    - [1, 2, 3, 2, 1]
+  error_range_mm: 30      # universe of e: the "++" set peaks here
+  rate_range_mmps: 100    # universe of de/dt
+  max_compensation_deg: 12
+  baseline: {kp: 0.5, kd: 0.15}   # the paper's fixed-gain PD
+
+# Hardware drivers (the simulator ignores this section).
+hardware:
+  board:
+    port: /dev/muto           # udev rule in systemd/ names the CH340 (1a86:7523)
+    baudrate: 115200
+    write_timeout_s: 0.05
+    read_timeout_s: 0.1
+    inter_frame_gap_s: 0.001  # vendor sleeps 1 ms; back-to-back frames: VERIFY ON ROBOT
+    torque_all_id: 0xFE       # PDF example sends 0x00: VERIFY ON ROBOT
+    time_unit_s: 0.001        # time field assumed ms: VERIFY ON ROBOT
+    low_latency: true
+  imu:
+    chip: icm20948            # icm20948 | mpu9250
+    i2c_bus: 1                # /dev/i2c-1 (header pins 3/5)
+    address: 0x68             # 0x68 or 0x69
+    retries: 3
+    dlpf_hz: 50

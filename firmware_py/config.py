@@ -1,0 +1,435 @@
+"""Robot configuration: load, validate, and expose as typed immutable objects.
+
+``load_robot_config(path)`` reads a YAML file (``config/muto.yaml`` by
+default), checks every field against the schema below and returns a frozen
+``RobotConfig``. Every problem is reported at once, one line each, naming the
+file, the key path and what was expected -- ``ConfigError`` carries them.
+
+Inside the objects all lengths are metres and all angles radians (the YAML
+uses mm / deg for people); arrays are read-only numpy arrays.
+
+This module is the only place in ``firmware_py`` that touches a file, and only
+in ``load_robot_config``; ``parse_robot_config`` works on an in-memory dict.
+"""
+import math
+import os
+from dataclasses import dataclass
+from typing import Any, Dict, List, Optional, Tuple
+
+import numpy as np
+import yaml
+
+from .schema import Bool, Int, Map, Num, Seq, Str, validate
+
+LEG_COUNT = 6
+JOINTS = ("coxa", "femur", "tibia")
+LEG_NAMES_DEFAULT = ("RF", "RM", "RR", "LR", "LM", "LF")
+
+
+class ConfigError(ValueError):
+    """A configuration file is invalid; ``problems`` lists one message per fault."""
+
+    def __init__(self, source: str, problems: List[str]):
+        self.source = source
+        self.problems = list(problems)
+        lines = ["%s: invalid robot configuration (%d problem%s)"
+                 % (source, len(problems), "" if len(problems) == 1 else "s")]
+        lines += ["  - %s" % p for p in problems]
+        super().__init__("\n".join(lines))
+
+
+def default_config_path() -> str:
+    """The packaged ``config/muto.yaml``."""
+    from hexapod import config as config_pkg  # the config/ folder, as a package
+    return os.path.join(os.path.dirname(os.path.abspath(config_pkg.__file__)), "muto.yaml")
+
+
+# --------------------------------------------------------------------------- schema
+
+def _per_leg(spec: Any) -> Seq:
+    return Seq(spec, length=LEG_COUNT)
+
+
+def _per_joint(item: Any) -> Map:
+    return Map({j: item for j in JOINTS})
+
+
+_RANGE = Seq(Num(), length=2)
+
+SCHEMA = Map({
+    "schema_version": Int(lo=1, hi=1),
+    "name": Str(),
+    "geometry": Map({
+        "coxa_axis_offset_mm": Num(lo=0),
+        "coxa_mm": Num(gt=0),
+        "femur_mm": Num(gt=0),
+        "tibia_mm": Num(gt=0),
+        "foot_radius_mm": Num(gt=0, lt=50),
+        "legs": Seq(Map({
+            "name": Str(),
+            "mount_mm": Seq(Num(lo=-1000, hi=1000), length=2),
+            "yaw_deg": Num(lo=-180, hi=360),
+        }), length=LEG_COUNT),
+    }),
+    "joint_limits_deg": _per_joint(Seq(Num(lo=-180, hi=180), length=2)),
+    "standing_pose_deg": Seq(Num(lo=-180, hi=180), length=3),
+    "servos": Map({
+        "ids": _per_leg(Seq(Int(lo=1, hi=253), length=3)),
+        "sign": _per_joint(_per_leg(Int(lo=-1, hi=1))),
+        "zero_deg": _per_joint(_per_leg(Num(lo=-90, hi=90))),
+        "command_range_deg": Seq(Num(lo=-180, hi=180), length=2),
+        "resolution_deg": Num(gt=0, hi=10),
+        "stall_torque_nm": Num(gt=0, hi=100),
+        "no_load_speed_dps": Num(gt=0, hi=5000),
+    }),
+    "calibration_file": Str(),
+    "imu": Map({
+        "chip_to_body": Seq(Seq(Num(lo=-1, hi=1), length=3), length=3),
+        "rate_hz": Num(gt=0, hi=10000),
+        "accel_range_g": Int(lo=2, hi=16),
+        "gyro_range_dps": Int(lo=250, hi=2000),
+    }),
+    "mass": Map({
+        "body_kg": Num(gt=0, hi=50),
+        "coxa_kg": Num(gt=0, hi=5),
+        "femur_kg": Num(gt=0, hi=5),
+        "tibia_kg": Num(gt=0, hi=5),
+        "body_size_mm": Seq(Num(gt=0, hi=2000), length=3),
+        "cog_offset_mm": Seq(Num(lo=-500, hi=500), length=3),
+    }),
+    "loop": Map({"rate_hz": Num(gt=0, hi=1000)}),
+    "gait": Map({
+        "type": Str(("tripod", "wave", "ripple")),
+        "swing": Str(("bezier", "semicircle")),
+        "period_s": Num(gt=0, hi=30),
+        "duty_factor": Num(gt=0, lt=1),
+        "swing_height_mm": Num(gt=0, hi=200),
+        "max_stride_mm": Num(gt=0, hi=300),
+        "max_speed_mps": Num(gt=0, hi=2),
+        "max_yaw_rate_dps": Num(gt=0, hi=360),
+        "accel_mps2": Num(gt=0, hi=10),
+    }),
+    "posture": Map({
+        "controller": Str(("fuzzy", "baseline", "off")),
+        "levels": Map({k: Seq(Num(lo=0, hi=100), length=4)
+                       for k in ("kp_x", "kp_y", "kd_x", "kd_y")}),
+        "rules": Seq(Seq(Int(lo=1, hi=4), length=5), length=5),
+        "error_range_mm": Num(gt=0, hi=1000),
+        "rate_range_mmps": Num(gt=0, hi=10000),
+        "max_compensation_deg": Num(gt=0, hi=45),
+        "baseline": Map({"kp": Num(lo=0, hi=100), "kd": Num(lo=0, hi=100)}),
+    }),
+    "hardware": Map({
+        "board": Map({
+            "port": Str(),
+            "baudrate": Int(lo=1200, hi=4000000),
+            "write_timeout_s": Num(gt=0, hi=10),
+            "read_timeout_s": Num(gt=0, hi=10),
+            "inter_frame_gap_s": Num(lo=0, hi=1),
+            "torque_all_id": Int(lo=0, hi=255),
+            "time_unit_s": Num(gt=0, hi=1),
+            "low_latency": Bool(),
+        }),
+        "imu": Map({
+            "chip": Str(("icm20948", "mpu9250")),
+            "i2c_bus": Int(lo=0, hi=255),
+            "address": Int(lo=0x08, hi=0x77),
+            "retries": Int(lo=0, hi=100),
+            "dlpf_hz": Num(gt=0, hi=1000),
+        }),
+    }),
+})
+
+
+# --------------------------------------------------------------------------- objects
+
+def _ro(a: Any, dtype: Any = float) -> np.ndarray:
+    arr = np.array(a, dtype=dtype)
+    arr.flags.writeable = False
+    return arr
+
+
+@dataclass(frozen=True)
+class LegGeometry:
+    index: int
+    name: str
+    mount: np.ndarray        # (2,) m, body frame x, y
+    yaw: float               # rad, leg direction in the all-zero pose, CCW from +x
+    hip: np.ndarray          # (3,) m, coxa rotation axis point in {c}
+
+
+@dataclass(frozen=True)
+class Geometry:
+    coxa_axis_offset: float  # m
+    coxa: float              # m, L1 in the paper's notation
+    femur: float             # m, L2
+    tibia: float             # m, L3
+    foot_radius: float       # m
+    legs: Tuple[LegGeometry, ...]
+
+    @property
+    def hips(self) -> np.ndarray:
+        """(6, 3) coxa axis points in {c}."""
+        return np.array([leg.hip for leg in self.legs])
+
+    @property
+    def yaws(self) -> np.ndarray:
+        return np.array([leg.yaw for leg in self.legs])
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    ids: np.ndarray           # (6, 3) int
+    sign: np.ndarray          # (6, 3) +-1
+    zero: np.ndarray          # (6, 3) rad
+    command_range: Tuple[float, float]   # rad
+    resolution: float         # rad
+    stall_torque: float       # N.m
+    no_load_speed: float      # rad/s
+
+
+@dataclass(frozen=True)
+class ImuConfig:
+    chip_to_body: np.ndarray  # (3, 3) rows = body axes in chip coordinates
+    rate_hz: float
+    accel_range_g: int
+    gyro_range_dps: int
+
+
+@dataclass(frozen=True)
+class MassConfig:
+    body: float
+    coxa: float
+    femur: float
+    tibia: float
+    body_size: np.ndarray     # (3,) m
+    cog_offset: np.ndarray    # (3,) m
+
+    @property
+    def total(self) -> float:
+        return self.body + LEG_COUNT * (self.coxa + self.femur + self.tibia)
+
+
+@dataclass(frozen=True)
+class GaitConfig:
+    type: str
+    swing: str
+    period: float             # s
+    duty_factor: float
+    swing_height: float       # m
+    max_stride: float         # m
+    max_speed: float          # m/s
+    max_yaw_rate: float       # rad/s
+    accel: float              # m/s^2
+
+
+@dataclass(frozen=True)
+class PostureConfig:
+    controller: str
+    levels: Dict[str, Tuple[float, float, float, float]]
+    rules: np.ndarray         # (5, 5) int levels 1..4, rows = error rate, cols = error
+    error_range: float        # m
+    rate_range: float         # m/s
+    max_compensation: float   # rad
+    baseline_kp: float
+    baseline_kd: float
+
+
+@dataclass(frozen=True)
+class BoardConfig:
+    port: str
+    baudrate: int
+    write_timeout: float
+    read_timeout: float
+    inter_frame_gap: float
+    torque_all_id: int
+    time_unit: float
+    low_latency: bool
+
+
+@dataclass(frozen=True)
+class ImuHardwareConfig:
+    chip: str
+    i2c_bus: int
+    address: int
+    retries: int
+    dlpf_hz: float
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    name: str
+    source: str               # file it came from (or "<dict>")
+    geometry: Geometry
+    joint_limits: np.ndarray  # (3, 2) rad, rows coxa/femur/tibia, cols lo/hi
+    standing_pose: np.ndarray  # (3,) rad
+    servos: ServoConfig
+    calibration_path: str     # absolute path of the machine-written calibration file
+    imu: ImuConfig
+    mass: MassConfig
+    loop_rate_hz: float
+    gait: GaitConfig
+    posture: PostureConfig
+    board: BoardConfig
+    imu_hardware: ImuHardwareConfig
+
+    @property
+    def dt(self) -> float:
+        """Control period, s."""
+        return 1.0 / self.loop_rate_hz
+
+    @property
+    def limits_per_joint(self) -> np.ndarray:
+        """(6, 3, 2) joint limits broadcast to every leg."""
+        return np.broadcast_to(self.joint_limits, (LEG_COUNT, 3, 2))
+
+
+# --------------------------------------------------------------------------- checks
+
+def _cross_checks(d: Dict[str, Any], errors: List[str]) -> None:
+    """Rules a per-field schema cannot express."""
+    names = [leg["name"] for leg in d["geometry"]["legs"]]
+    if len(set(names)) != len(names):
+        errors.append("geometry.legs: leg names must be unique, got %s" % names)
+    for j in JOINTS:
+        lo, hi = d["joint_limits_deg"][j]
+        if not lo < hi:
+            errors.append("joint_limits_deg.%s: expected [low, high] with low < high, got [%g, %g]"
+                          % (j, lo, hi))
+    for k, j in enumerate(JOINTS):
+        lo, hi = d["joint_limits_deg"][j]
+        q = d["standing_pose_deg"][k]
+        if lo < hi and not lo <= q <= hi:
+            errors.append("standing_pose_deg[%d]: %s angle %g is outside joint_limits_deg.%s "
+                          "[%g, %g]" % (k, j, q, j, lo, hi))
+    seen: Dict[int, str] = {}
+    for i, row in enumerate(d["servos"]["ids"]):
+        for k, sid in enumerate(row):
+            where = "servos.ids[%d][%d]" % (i, k)
+            if sid in seen:
+                errors.append("%s: servo id %d is used twice (also at %s)" % (where, sid, seen[sid]))
+            else:
+                seen[sid] = where
+    for j in JOINTS:
+        for i, s in enumerate(d["servos"]["sign"][j]):
+            if s == 0:
+                errors.append("servos.sign.%s[%d]: expected 1 or -1, got 0" % (j, i))
+    lo, hi = d["servos"]["command_range_deg"]
+    if not lo < hi:
+        errors.append("servos.command_range_deg: expected [low, high] with low < high")
+    m = np.array(d["imu"]["chip_to_body"], float)
+    if not np.allclose(m @ m.T, np.eye(3), atol=1e-6) or np.linalg.det(m) < 0:
+        errors.append("imu.chip_to_body: expected a proper rotation matrix (orthonormal rows, "
+                      "determinant +1)")
+    g = d["gait"]
+    if g["type"] == "tripod" and g["duty_factor"] < 0.5:
+        errors.append("gait.duty_factor: a tripod gait needs duty_factor >= 0.5 (three feet "
+                      "down at all times), got %g" % g["duty_factor"])
+    for key, levels in d["posture"]["levels"].items():
+        if any(b < a for a, b in zip(levels, levels[1:])):
+            errors.append("posture.levels.%s: expected non-decreasing levels "
+                          "(up < up-up < ...), got %s" % (key, levels))
+
+
+def _build(d: Dict[str, Any], source: str) -> RobotConfig:
+    mm, deg = 1e-3, math.pi / 180.0
+    g = d["geometry"]
+    legs = []
+    for i, leg in enumerate(g["legs"]):
+        yaw = leg["yaw_deg"] * deg
+        mount = np.array(leg["mount_mm"], float) * mm
+        hip = np.array([mount[0] + g["coxa_axis_offset_mm"] * mm * math.cos(yaw),
+                        mount[1] + g["coxa_axis_offset_mm"] * mm * math.sin(yaw), 0.0])
+        legs.append(LegGeometry(index=i, name=leg["name"], mount=_ro(mount), yaw=yaw,
+                                hip=_ro(hip)))
+    geometry = Geometry(coxa_axis_offset=g["coxa_axis_offset_mm"] * mm, coxa=g["coxa_mm"] * mm,
+                        femur=g["femur_mm"] * mm, tibia=g["tibia_mm"] * mm,
+                        foot_radius=g["foot_radius_mm"] * mm, legs=tuple(legs))
+    s = d["servos"]
+    servos = ServoConfig(
+        ids=_ro(s["ids"], int),
+        sign=_ro(np.array([s["sign"][j] for j in JOINTS]).T, float),
+        zero=_ro(np.array([s["zero_deg"][j] for j in JOINTS]).T * deg),
+        command_range=(s["command_range_deg"][0] * deg, s["command_range_deg"][1] * deg),
+        resolution=s["resolution_deg"] * deg, stall_torque=s["stall_torque_nm"],
+        no_load_speed=s["no_load_speed_dps"] * deg)
+    base = os.path.dirname(os.path.abspath(source)) if not source.startswith("<") else os.getcwd()
+    cal = d["calibration_file"]
+    cal_path = cal if os.path.isabs(cal) else os.path.join(base, cal)
+    imu = d["imu"]
+    m = d["mass"]
+    ga = d["gait"]
+    p = d["posture"]
+    b = d["hardware"]["board"]
+    ih = d["hardware"]["imu"]
+    return RobotConfig(
+        name=d["name"], source=source, geometry=geometry,
+        joint_limits=_ro([[v * deg for v in d["joint_limits_deg"][j]] for j in JOINTS]),
+        standing_pose=_ro([v * deg for v in d["standing_pose_deg"]]),
+        servos=servos, calibration_path=cal_path,
+        imu=ImuConfig(chip_to_body=_ro(imu["chip_to_body"]), rate_hz=imu["rate_hz"],
+                      accel_range_g=imu["accel_range_g"], gyro_range_dps=imu["gyro_range_dps"]),
+        mass=MassConfig(body=m["body_kg"], coxa=m["coxa_kg"], femur=m["femur_kg"],
+                        tibia=m["tibia_kg"], body_size=_ro(np.array(m["body_size_mm"]) * mm),
+                        cog_offset=_ro(np.array(m["cog_offset_mm"]) * mm)),
+        loop_rate_hz=d["loop"]["rate_hz"],
+        gait=GaitConfig(type=ga["type"], swing=ga["swing"], period=ga["period_s"],
+                        duty_factor=ga["duty_factor"], swing_height=ga["swing_height_mm"] * mm,
+                        max_stride=ga["max_stride_mm"] * mm, max_speed=ga["max_speed_mps"],
+                        max_yaw_rate=ga["max_yaw_rate_dps"] * deg, accel=ga["accel_mps2"]),
+        posture=PostureConfig(
+            controller=p["controller"],
+            levels={k: tuple(float(x) for x in v) for k, v in p["levels"].items()},
+            rules=_ro(p["rules"], int), error_range=p["error_range_mm"] * mm,
+            rate_range=p["rate_range_mmps"] * mm,
+            max_compensation=p["max_compensation_deg"] * deg,
+            baseline_kp=p["baseline"]["kp"], baseline_kd=p["baseline"]["kd"]),
+        board=BoardConfig(port=b["port"], baudrate=b["baudrate"],
+                          write_timeout=b["write_timeout_s"], read_timeout=b["read_timeout_s"],
+                          inter_frame_gap=b["inter_frame_gap_s"], torque_all_id=b["torque_all_id"],
+                          time_unit=b["time_unit_s"], low_latency=b["low_latency"]),
+        imu_hardware=ImuHardwareConfig(chip=ih["chip"], i2c_bus=ih["i2c_bus"],
+                                       address=ih["address"], retries=ih["retries"],
+                                       dlpf_hz=ih["dlpf_hz"]),
+    )
+
+
+def parse_robot_config(data: Any, source: str = "<dict>") -> RobotConfig:
+    """Validate an already-parsed YAML document and build the config objects."""
+    errors: List[str] = []
+    clean = validate(SCHEMA, data, errors)
+    if clean is not None:
+        _cross_checks(clean, errors)
+    if errors:
+        raise ConfigError(source, errors)
+    cfg = _build(clean, source)
+    # Reachability of the standing pose is checked by kinematics (it needs FK).
+    from .kinematics import check_standing_pose
+    problem = check_standing_pose(cfg)
+    if problem:
+        raise ConfigError(source, [problem])
+    return cfg
+
+
+def load_robot_config(path: Optional[str] = None) -> RobotConfig:
+    """Read and validate a robot config file (default: the packaged muto.yaml)."""
+    path = path or os.environ.get("HEXAPOD_CONFIG") or default_config_path()
+    try:
+        with open(path, "r", encoding="utf-8") as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise ConfigError(path, ["cannot read file: %s" % exc.strerror]) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = " at line %d, column %d" % (mark.line + 1, mark.column + 1) if mark else ""
+        raise ConfigError(path, ["not valid YAML%s: %s" % (where, getattr(exc, "problem", exc))]) \
+            from None
+    return parse_robot_config(data, source=path)
+
+
+def load_yaml_dict(path: Optional[str] = None) -> Dict[str, Any]:
+    """The raw YAML mapping of a config file (for tests and tools that derive variants)."""
+    with open(path or default_config_path(), "r", encoding="utf-8") as fh:
+        return yaml.safe_load(fh)

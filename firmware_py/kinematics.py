@@ -1,0 +1,354 @@
+r"""Leg and body kinematics (paper section 2.1, eq. 1-9), for the real Muto joints.
+
+Frames
+------
+Body frame {c} (paper Fig. 1a): origin at the body centre in the plane of the
+coxa joints, **+x right, +y forward, +z up** (right-handed)::
+
+                 +y (forward)
+                  ^
+         LF  5    |    0  RF          leg index / vendor order:
+            \     |     /             0 RF, 1 RM, 2 RR, 3 LR, 4 LM, 5 LF
+       LM 4 ------+------ 1 RM  --> +x (right)
+            /           \
+         LR  3          2  RR
+
+Each leg has a coxa rotation axis (the "hip") at ``mount + coxa_axis_offset``
+along its yaw ``beta`` (paper eq. 3: a planar rigid transform). In the leg's
+vertical plane, seen from behind the leg looking outward::
+
+        hip ---L1(coxa)--- femur axis
+                              \  phi_f = femur elevation  = -q_femur
+                        L2     \
+                                knee
+                                 |  tibia, at q_tibia = 0 perpendicular to the femur
+                         L3      |
+                                foot            z_foot = L2 sin phi_f + L3 sin phi_t
+
+Model joint angles (rad) are the vendor command convention:
+
+* coxa  ``q_c``: + turns the leg counter-clockwise seen from above (about +z);
+* femur ``q_f``: + lowers the femur;
+* tibia ``q_t``: + opens the knee (foot moves outward).
+
+All-zero pose: coxa straight out, femur horizontal, tibia straight down. The
+tibia's absolute elevation is ``phi_t = -q_f + q_t - pi/2``.
+
+DH parameters used here (standard DH, ``M = Rz(theta) Tz(d) Tx(a) Rx(alpha)``;
+the paper's Table 1 has the same structure but its eq. (1) misprints the third
+column, which must read ``s_theta s_alpha, -c_theta s_alpha``)::
+
+    joint   theta            d    a     alpha
+    coxa    q_c              0    L1    -pi/2
+    femur   q_f              0    L2     0
+    tibia   pi/2 - q_t       0    L3     0
+
+preceded by the body-to-hip transform of eq. (3) (yaw ``beta``, position of
+the hip). ``leg_fk_dh`` evaluates this chain literally; ``legs_fk`` is the
+equivalent closed form (the paper's eq. 15) used every tick.
+
+Inverse kinematics (eq. 4-9, adapted): the coxa angle is the azimuth of the
+foot in the leg frame (eq. 4-5), then the femur/tibia pair is a planar
+two-link problem solved with the law of cosines (eq. 8-9), knee-up branch.
+With the joint limits the knee-up solution is unique; a foot tucked in behind
+the coxa axis is handled by the flipped-azimuth branch.
+
+Rotations: ``rotation_xyz(rx, ry, rz) = Rz(rz) Ry(ry) Rx(rx)``, the paper's
+eq. (10) with phi = rx, delta = ry, omega = rz. With +y forward, **pitch** is
+rotation about x (nose up positive) and **roll** is rotation about y (right
+side down positive).
+"""
+import math
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+
+HALF_PI = 0.5 * math.pi
+_REACH_TOL = 1e-12   # m, numerical slack on the reachable band
+_LIMIT_TOL = 1e-9    # rad, numerical slack on joint limits
+
+
+class IKError(ValueError):
+    """A foot target has no valid joint solution."""
+
+    def __init__(self, leg: int, target: np.ndarray, reason: str):
+        self.leg = leg
+        self.target = np.array(target, float)
+        self.reason = reason
+        super().__init__("leg %d: %s (target %s m)" % (leg, reason, np.round(self.target, 5)))
+
+
+class UnreachableError(IKError):
+    """The target is outside the annulus the femur + tibia can reach."""
+
+
+class JointLimitError(IKError):
+    """The target is reachable only with a joint beyond its limit."""
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """Result of the all-legs IK used in the control loop.
+
+    angles      -- (6, 3) rad, always finite and inside the joint limits: an
+                   unreachable target is replaced by the nearest point on its
+                   ray that the leg can reach, then every joint is clamped
+    reachable   -- (6,) bool, the target itself is within reach
+    in_limits   -- (6,) bool, the exact solution respects the joint limits
+    """
+
+    angles: np.ndarray
+    reachable: np.ndarray
+    in_limits: np.ndarray
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.reachable & self.in_limits
+
+    @property
+    def all_ok(self) -> bool:
+        return bool(np.all(self.reachable & self.in_limits))
+
+
+# --------------------------------------------------------------------------- rotations
+
+def rot_x(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_y(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rot_z(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rotation_xyz(rx: float, ry: float, rz: float) -> np.ndarray:
+    """Paper eq. (10): R_sc = Rz(omega) Ry(delta) Rx(phi); maps {c} vectors into {s}."""
+    cx, sx = math.cos(rx), math.sin(rx)
+    cy, sy = math.cos(ry), math.sin(ry)
+    cz, sz = math.cos(rz), math.sin(rz)
+    return np.array([
+        [cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx],
+        [sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx],
+        [-sy, cy * sx, cy * cx],
+    ])
+
+
+def angles_xyz(r: np.ndarray) -> np.ndarray:
+    """Inverse of ``rotation_xyz``: (rx, ry, rz) with ry in [-pi/2, pi/2]."""
+    ry = math.asin(max(-1.0, min(1.0, -r[2, 0])))
+    rx = math.atan2(r[2, 1], r[2, 2])
+    rz = math.atan2(r[1, 0], r[0, 0])
+    return np.array([rx, ry, rz])
+
+
+def dh_matrix(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
+    """Standard DH link transform (paper eq. 1, with its third column corrected)."""
+    ct, st = math.cos(theta), math.sin(theta)
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    return np.array([
+        [ct, -st * ca, st * sa, a * ct],
+        [st, ct * ca, -ct * sa, a * st],
+        [0.0, sa, ca, d],
+        [0.0, 0.0, 0.0, 1.0],
+    ])
+
+
+# --------------------------------------------------------------------------- forward
+
+def _geometry_arrays(robot):
+    g = robot.geometry
+    return g.hips, g.yaws, g.coxa, g.femur, g.tibia
+
+
+def leg_fk_dh(robot, leg: int, angles: Sequence[float]) -> np.ndarray:
+    """Foot position in {c} by the literal DH chain of eq. (2)-(3). Reference only."""
+    g = robot.geometry
+    lg = g.legs[leg]
+    qc, qf, qt = (float(a) for a in angles)
+    t_body_hip = np.eye(4)
+    t_body_hip[:3, :3] = rot_z(lg.yaw)
+    t_body_hip[:3, 3] = lg.hip
+    chain = (t_body_hip @ dh_matrix(qc, 0.0, g.coxa, -HALF_PI)
+             @ dh_matrix(qf, 0.0, g.femur, 0.0) @ dh_matrix(HALF_PI - qt, 0.0, g.tibia, 0.0))
+    return chain[:3, 3].copy()
+
+
+def legs_fk(robot, q: np.ndarray) -> np.ndarray:
+    """Closed-form FK (eq. 15) for all legs: (6, 3) joint angles -> (6, 3) feet in {c}, m."""
+    hips, yaws, l1, l2, l3 = _geometry_arrays(robot)
+    q = np.asarray(q, float)
+    qc, qf, qt = q[:, 0], q[:, 1], q[:, 2]
+    phi_f = -qf
+    phi_t = -qf + qt - HALF_PI
+    r = l1 + l2 * np.cos(phi_f) + l3 * np.cos(phi_t)
+    z = l2 * np.sin(phi_f) + l3 * np.sin(phi_t)
+    az = yaws + qc
+    out = np.empty((q.shape[0], 3))
+    out[:, 0] = hips[:, 0] + r * np.cos(az)
+    out[:, 1] = hips[:, 1] + r * np.sin(az)
+    out[:, 2] = hips[:, 2] + z
+    return out
+
+
+def leg_fk(robot, leg: int, angles: Sequence[float]) -> np.ndarray:
+    """Foot position (3,) in {c}, m, of one leg for joint angles (coxa, femur, tibia) rad."""
+    q = np.zeros((6, 3))
+    q[leg] = angles
+    return legs_fk(robot, q)[leg]
+
+
+# --------------------------------------------------------------------------- inverse
+
+def _solve(robot, feet: np.ndarray):
+    """Vectorised IK core: returns (raw angles, reachable, angles on the clamped ray)."""
+    hips, yaws, l1, l2, l3 = _geometry_arrays(robot)
+    lim = robot.joint_limits
+    d = feet - hips
+    c, s = np.cos(yaws), np.sin(yaws)
+    lx = c * d[:, 0] + s * d[:, 1]          # foot in the leg frame (eq. 6)
+    ly = -s * d[:, 0] + c * d[:, 1]
+    lz = d[:, 2]
+    rho = np.hypot(lx, ly)
+    psi = np.arctan2(ly, lx)                 # eq. 4-5: coxa azimuth
+    r = rho - l1
+    # Foot tucked in behind the coxa axis: the other azimuth, negative reach.
+    psi_flip = np.arctan2(-ly, -lx)
+    use_flip = ((psi < lim[0, 0] - _LIMIT_TOL) | (psi > lim[0, 1] + _LIMIT_TOL)) & \
+        (psi_flip >= lim[0, 0] - _LIMIT_TOL) & (psi_flip <= lim[0, 1] + _LIMIT_TOL)
+    psi = np.where(use_flip, psi_flip, psi)
+    r = np.where(use_flip, -rho - l1, r)
+
+    dist = np.hypot(r, lz)
+    d_min, d_max = abs(l2 - l3), l2 + l3
+    reachable = (dist <= d_max + _REACH_TOL) & (dist >= d_min - _REACH_TOL)
+    # Project unreachable targets onto the reachable band along the same ray.
+    d_safe = np.clip(dist, d_min + 1e-9, d_max - 1e-9)
+    scale = np.where(dist > 0, d_safe / np.where(dist > 0, dist, 1.0), 1.0)
+    r_c = np.where(dist > 0, r * scale, d_safe)
+    z_c = lz * scale
+    dist_c = np.where(reachable, dist, d_safe)
+    r_u = np.where(reachable, r, r_c)
+    z_u = np.where(reachable, lz, z_c)
+    # eq. 8-9: law of cosines in the leg plane, knee-up branch.
+    cos_knee = np.clip((l2 * l2 + l3 * l3 - dist_c * dist_c) / (2 * l2 * l3), -1.0, 1.0)
+    knee = np.arccos(cos_knee)                                   # interior angle at the knee
+    cos_a = np.clip((l2 * l2 + dist_c * dist_c - l3 * l3) / (2 * l2 * np.maximum(dist_c, 1e-12)),
+                    -1.0, 1.0)
+    phi_f = np.arctan2(z_u, r_u) + np.arccos(cos_a)              # femur elevation
+    qf = -phi_f
+    qf = (qf + math.pi) % (2 * math.pi) - math.pi
+    qt = knee - HALF_PI
+    return np.stack([psi, qf, qt], axis=1), reachable
+
+
+def _in_limits(robot, q: np.ndarray) -> np.ndarray:
+    lim = robot.joint_limits
+    return np.all((q >= lim[:, 0] - _LIMIT_TOL) & (q <= lim[:, 1] + _LIMIT_TOL), axis=1)
+
+
+def legs_ik(robot, feet: np.ndarray) -> IKResult:
+    """All-legs IK for the control loop: never raises, never returns NaN.
+
+    feet -- (6, 3) foot targets in {c}, m. See ``IKResult`` for the flags; the
+    supervisor decides what an unreachable or limited leg means.
+    """
+    feet = np.asarray(feet, float)
+    if feet.shape != (6, 3):
+        raise ValueError("feet must have shape (6, 3), got %s" % (feet.shape,))
+    if not np.all(np.isfinite(feet)):
+        raise ValueError("feet targets must be finite, got %s" % (feet,))
+    q, reachable = _solve(robot, feet)
+    in_limits = _in_limits(robot, q) & reachable
+    lim = robot.joint_limits
+    q = np.clip(q, lim[:, 0], lim[:, 1])
+    return IKResult(angles=q, reachable=reachable, in_limits=in_limits)
+
+
+def leg_ik(robot, leg: int, foot: Sequence[float]) -> np.ndarray:
+    """Joint angles (coxa, femur, tibia) rad placing ``leg``'s foot at ``foot`` ({c}, m).
+
+    Raises ``UnreachableError`` or ``JointLimitError`` (both ``IKError``).
+    """
+    foot = np.asarray(foot, float)
+    if foot.shape != (3,) or not np.all(np.isfinite(foot)):
+        raise ValueError("foot must be a finite (3,) position, got %r" % (foot,))
+    feet = legs_fk(robot, np.tile(robot.standing_pose, (6, 1)))
+    feet[leg] = foot
+    q, reachable = _solve(robot, feet)
+    if not reachable[leg]:
+        g = robot.geometry
+        raise UnreachableError(leg, foot, "out of reach (femur+tibia span %.1f-%.1f mm)"
+                               % (abs(g.femur - g.tibia) * 1e3, (g.femur + g.tibia) * 1e3))
+    if not _in_limits(robot, q)[leg]:
+        names = ("coxa", "femur", "tibia")
+        lim = robot.joint_limits
+        bad = [("%s %.1f deg not in [%.0f, %.0f]" % (names[j], math.degrees(q[leg, j]),
+                                                     math.degrees(lim[j, 0]),
+                                                     math.degrees(lim[j, 1])))
+               for j in range(3)
+               if not lim[j, 0] - _LIMIT_TOL <= q[leg, j] <= lim[j, 1] + _LIMIT_TOL]
+        raise JointLimitError(leg, foot, "joint limit: " + "; ".join(bad))
+    return q[leg].copy()
+
+
+# --------------------------------------------------------------------------- body pose
+
+def body_pose_feet(feet: np.ndarray, translation: Sequence[float] = (0.0, 0.0, 0.0),
+                   rx: float = 0.0, ry: float = 0.0, rz: float = 0.0,
+                   pivot: Optional[Sequence[float]] = None) -> np.ndarray:
+    """Feet in the body frame after moving the body, feet fixed on the ground.
+
+    feet        -- (N, 3) foot positions in the *nominal* body frame (the body
+                   frame before the pose change), m
+    translation -- body displacement, m, in the nominal frame
+    rx, ry, rz  -- body rotation (eq. 10 order), rad, about ``pivot``
+    pivot       -- point the body rotates about, nominal frame (default: the
+                   body origin). A pivot on the ground under the body shifts
+                   the CoG as well as tilting it.
+
+    Returns R^T (feet - pivot - translation) + pivot, i.e. where the feet are
+    in the new body frame.
+    """
+    feet = np.asarray(feet, float)
+    r = rotation_xyz(rx, ry, rz)
+    p = np.zeros(3) if pivot is None else np.asarray(pivot, float)
+    t = np.asarray(translation, float)
+    return (feet - p - t) @ r + p   # row-vector form of R^T (x)
+
+
+def body_ik(robot, feet: np.ndarray, translation: Sequence[float] = (0.0, 0.0, 0.0),
+            rx: float = 0.0, ry: float = 0.0, rz: float = 0.0,
+            pivot: Optional[Sequence[float]] = None) -> IKResult:
+    """Joint angles holding ``feet`` (nominal body frame) while the body takes a pose."""
+    return legs_ik(robot, body_pose_feet(feet, translation, rx, ry, rz, pivot))
+
+
+# --------------------------------------------------------------------------- helpers
+
+def standing_joint_angles(robot) -> np.ndarray:
+    """(6, 3) standing pose for every leg, rad."""
+    return np.tile(np.asarray(robot.standing_pose, float), (6, 1))
+
+
+def standing_feet(robot) -> np.ndarray:
+    """(6, 3) foot positions of the standing pose in {c}, m."""
+    return legs_fk(robot, standing_joint_angles(robot))
+
+
+def check_standing_pose(robot) -> Optional[str]:
+    """A config problem message if the standing pose is not a usable stance, else None."""
+    feet = standing_feet(robot)
+    if np.any(feet[:, 2] >= 0):
+        return ("standing_pose_deg: feet are not below the body (foot heights %s mm)"
+                % np.round(feet[:, 2] * 1e3, 1).tolist())
+    res = legs_ik(robot, feet)
+    if not res.all_ok:
+        return "standing_pose_deg: the standing feet cannot be reached by inverse kinematics"
+    return None

@@ -1,0 +1,96 @@
+"""Abstract HAL interfaces.
+
+Keep them small: everything a controller tick needs and nothing it should not
+know. Implementations live in ``hexapod.drivers`` and ``hexapod.sim_hal``.
+"""
+import abc
+from dataclasses import dataclass
+from typing import Optional, Tuple
+
+import numpy as np
+
+from .types import BusWriteResult, ImuSample
+
+
+class Clock(abc.ABC):
+    """Monotonic time source that the fixed-rate loop sleeps on."""
+
+    @abc.abstractmethod
+    def now(self) -> float:
+        """Current time, seconds, monotonic (never jumps back)."""
+
+    @abc.abstractmethod
+    def sleep_until(self, deadline: float) -> None:
+        """Block until ``now() >= deadline`` (absolute time, not a duration).
+
+        Returns at once if the deadline has passed. A simulated clock advances
+        the simulation to the deadline instead of sleeping.
+        """
+
+
+class ServoBus(abc.ABC):
+    """The 18 joint servos."""
+
+    @abc.abstractmethod
+    def write_joint_targets(self, q: np.ndarray, move_time: float) -> BusWriteResult:
+        """Command all 18 joints.
+
+        q         -- (6, 3) model joint angles, rad (legs in vendor order,
+                     joints coxa, femur, tibia)
+        move_time -- time the servos should take to get there, s (usually the
+                     control period)
+
+        Targets beyond the configured joint limits are clamped and reported in
+        the result, never sent. Raises ``BusError`` if the update could not be
+        sent.
+        """
+
+    @abc.abstractmethod
+    def set_torque(self, enabled: bool, joint: Optional[Tuple[int, int]] = None) -> None:
+        """Torque on/off for all joints, or one ``(leg, joint)``."""
+
+    def read_joint_positions(self) -> Optional[np.ndarray]:
+        """Measured joint angles (6, 3) rad, or None if the bus cannot read back.
+
+        Used before standing up, so the ramp starts from where the legs are.
+        """
+        return None
+
+    def close(self) -> None:
+        """Release the bus (an implementation may send a safe stop first)."""
+
+
+class Imu(abc.ABC):
+    """Inertial measurement unit (accelerometer, gyro, optional magnetometer)."""
+
+    @abc.abstractmethod
+    def read(self) -> ImuSample:
+        """Latest sample in the body frame. Raises ``ImuError`` on failure."""
+
+    def close(self) -> None:
+        """Release the device."""
+
+
+class Battery(abc.ABC):
+    """Battery monitor."""
+
+    @abc.abstractmethod
+    def voltage(self) -> Optional[float]:
+        """Pack voltage, V, or None if not known right now."""
+
+
+@dataclass
+class Hal:
+    """The set of devices a controller runs on (one per composition root)."""
+
+    clock: Clock
+    servos: ServoBus
+    imu: Imu
+    battery: Battery
+
+    def close(self) -> None:
+        for dev in (self.servos, self.imu):
+            try:
+                dev.close()
+            except Exception:  # noqa: BLE001 - closing must try every device
+                pass
