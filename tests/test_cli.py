@@ -1,0 +1,43 @@
+"""The hexapod command: help, config check, kinematics output."""
+import json
+import subprocess
+import sys
+
+import yaml
+
+from hexapod.firmware_py.config import load_yaml_dict
+from hexapod.tools import cli
+
+
+def test_help_lists_commands(capsys):
+    assert cli.main([]) == 0
+    out = capsys.readouterr().out
+    assert "config" in out and "kinematics" in out
+
+
+def test_kinematics_json(capsys):
+    assert cli.main(["kinematics", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert len(rep["legs"]) == 6
+    assert abs(rep["ride_height_mm"] - 93.6) < 0.5
+    rm = rep["legs"][1]
+    assert rm["name"] == "RM" and rm["joint_angles_deg"] == [0.0, -30.0, -15.0]
+    assert abs(rm["foot_radius_mm"] - 229.2) < 0.5
+
+
+def test_config_check_reports_problem_without_traceback(tmp_path):
+    data = load_yaml_dict()
+    data["servos"]["ids"][0][0] = 2
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(data))
+    proc = subprocess.run([sys.executable, "-m", "hexapod.tools.cli", "config", "check", str(path)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert "servos.ids[0][1]: servo id 2 is used twice" in proc.stderr
+    assert str(path) in proc.stderr
+
+
+def test_config_check_ok(capsys):
+    assert cli.main(["config", "check"]) == 0
+    assert "OK" in capsys.readouterr().out
