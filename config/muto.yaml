@@ -127,6 +127,31 @@ posture:
   rate_range_mmps: 100    # universe of de/dt
   max_compensation_deg: 12
   baseline: {kp: 0.5, kd: 0.15}   # the paper's fixed-gain PD
+  # Choices the paper leaves open (reasons in firmware_py/posture.py, fuzzy.py):
+  # Gains are in the paper's units: Kp deg per mm of CoG error, Kd deg per mm/s.
+  law: incremental        # incremental: d(angle)/dt = Kp e + Kd de/dt (no steady-state
+                          #   error on a slope) | positional: angle = Kp e + Kd de/dt (eq. 11-12)
+  pairing: own_axis       # own_axis: x gains scheduled by (e_x, de_x), y by (e_y, de_y)
+                          #   | cross_axis: x gains by (e_y, de_y), y gains by (e_x, de_x)
+  ideal_cog: nominal      # nominal: centroid of the standing footprint | footprint: of the
+                          #   six current feet | stance: of the stance feet (sways every step)
+  pivot: ground           # ground: rotate about the footprint centroid at foot height (levels
+                          #   the body AND moves the CoG uphill) | body: about the body origin
+  derivative_cutoff_hz: 5 # first-order low-pass on de/dt
+  max_rate_dps: 30        # slew limit of the compensation angles
+
+attitude:
+  # Mahony filter on accel + gyro (+ mag for yaw), firmware_py/attitude.py.
+  kp: 1.0                 # 1/s accel correction gain (tilt time constant ~ 1/kp s)
+  ki: 0.02                # 1/s^2 gyro-bias integral gain while running
+  calibration_time_s: 2.0 # gyro bias averaging while standing still
+  still_gyro_dps: 2.0     # calibration restarts if a gyro sample leaves the mean by this
+  still_accel_mps2: 0.3   # ... or an accel sample leaves the mean by this
+  accel_reject: 0.15      # no accel correction while | |a|/g - 1 | exceeds this
+  converge_tol_deg: 1.0   # converged: accel tilt and estimate agree within this ...
+  converge_time_s: 0.5    # ... for this long (arming condition)
+  use_mag: false          # magnetometer corrects yaw only (never tilt)
+  mag_kp: 0.5             # 1/s
 
 # Hardware drivers (the simulator ignores this section).
 hardware:
@@ -139,6 +164,12 @@ hardware:
     torque_all_id: 0xFE       # PDF example sends 0x00: VERIFY ON ROBOT
     time_unit_s: 0.001        # time field assumed ms: VERIFY ON ROBOT
     low_latency: true
+    # 0x28 calibration offsets: "board" = stored on and applied by the board (the
+    # vendor way); "host" = the driver adds them to each command (board offsets
+    # should then be 0). Whether the board applies them: VERIFY ON ROBOT.
+    offset_mode: board
+    offset_unit_deg: 0.088    # ~0.088 deg per offset unit (library): VERIFY ON ROBOT
+    reconnect_interval_s: 0.5 # after the USB device vanished, retry opening at most this often
   imu:
     chip: icm20948            # icm20948 | mpu9250
     i2c_bus: 1                # /dev/i2c-1 (header pins 3/5)

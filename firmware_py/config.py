@@ -118,6 +118,25 @@ SCHEMA = Map({
         "rate_range_mmps": Num(gt=0, hi=10000),
         "max_compensation_deg": Num(gt=0, hi=45),
         "baseline": Map({"kp": Num(lo=0, hi=100), "kd": Num(lo=0, hi=100)}),
+    }, optional={
+        "law": (Str(("incremental", "positional")), "incremental"),
+        "pairing": (Str(("own_axis", "cross_axis")), "own_axis"),
+        "ideal_cog": (Str(("nominal", "footprint", "stance")), "nominal"),
+        "pivot": (Str(("ground", "body")), "ground"),
+        "derivative_cutoff_hz": (Num(gt=0, hi=1000), 5.0),
+        "max_rate_dps": (Num(gt=0, hi=1000), 30.0),
+    }),
+    "attitude": Map({}, optional={
+        "kp": (Num(lo=0, hi=100), 1.0),
+        "ki": (Num(lo=0, hi=100), 0.02),
+        "calibration_time_s": (Num(gt=0, hi=600), 2.0),
+        "still_gyro_dps": (Num(gt=0, hi=100), 2.0),
+        "still_accel_mps2": (Num(gt=0, hi=20), 0.3),
+        "accel_reject": (Num(gt=0, hi=10), 0.15),
+        "converge_tol_deg": (Num(gt=0, hi=45), 1.0),
+        "converge_time_s": (Num(lo=0, hi=60), 0.5),
+        "use_mag": (Bool(), False),
+        "mag_kp": (Num(lo=0, hi=100), 0.5),
     }),
     "hardware": Map({
         "board": Map({
@@ -129,6 +148,12 @@ SCHEMA = Map({
             "torque_all_id": Int(lo=0, hi=255),
             "time_unit_s": Num(gt=0, hi=1),
             "low_latency": Bool(),
+        }, optional={
+            # drivers (issue 5): who applies the 0x28 calibration offsets, their unit, and
+            # the minimum time between reconnect attempts after the USB device vanished
+            "offset_mode": (Str(("board", "host")), "board"),
+            "offset_unit_deg": (Num(gt=0, hi=1), 0.088),
+            "reconnect_interval_s": (Num(gt=0, hi=60), 0.5),
         }),
         "imu": Map({
             "chip": Str(("icm20948", "mpu9250")),
@@ -233,6 +258,27 @@ class PostureConfig:
     max_compensation: float   # rad
     baseline_kp: float
     baseline_kd: float
+    law: str = "incremental"          # incremental | positional (see posture.py)
+    pairing: str = "own_axis"         # own_axis | cross_axis (table 3 reading, see fuzzy.py)
+    ideal_cog: str = "nominal"        # nominal | footprint | stance
+    pivot: str = "ground"             # ground | body
+    derivative_cutoff_hz: float = 5.0
+    max_rate: float = math.radians(30.0)   # rad/s, slew limit of the compensation
+
+
+@dataclass(frozen=True)
+class AttitudeConfig:
+    """Mahony filter settings (firmware_py/attitude.py); SI units."""
+    kp: float = 1.0                   # 1/s, accelerometer correction gain
+    ki: float = 0.02                  # 1/s^2, gyro-bias integral gain
+    calibration_time: float = 2.0     # s
+    still_gyro: float = math.radians(2.0)   # rad/s
+    still_accel: float = 0.3          # m/s^2
+    accel_reject: float = 0.15        # relative |a| deviation from g
+    converge_tol: float = math.radians(1.0)  # rad
+    converge_time: float = 0.5        # s
+    use_mag: bool = False
+    mag_kp: float = 0.5               # 1/s
 
 
 @dataclass(frozen=True)
@@ -245,6 +291,9 @@ class BoardConfig:
     torque_all_id: int
     time_unit: float
     low_latency: bool
+    offset_mode: str = "board"        # "board": 0x28 offsets applied by the board; "host": by us
+    offset_unit_deg: float = 0.088    # degrees per 0x28 offset unit (VERIFY ON ROBOT)
+    reconnect_interval: float = 0.5   # s between reopen attempts after a disconnect
 
 
 @dataclass(frozen=True)
@@ -270,6 +319,7 @@ class RobotConfig:
     loop_rate_hz: float
     gait: GaitConfig
     posture: PostureConfig
+    attitude: AttitudeConfig
     board: BoardConfig
     imu_hardware: ImuHardwareConfig
 
@@ -383,11 +433,24 @@ def _build(d: Dict[str, Any], source: str) -> RobotConfig:
             rules=_ro(p["rules"], int), error_range=p["error_range_mm"] * mm,
             rate_range=p["rate_range_mmps"] * mm,
             max_compensation=p["max_compensation_deg"] * deg,
-            baseline_kp=p["baseline"]["kp"], baseline_kd=p["baseline"]["kd"]),
+            baseline_kp=p["baseline"]["kp"], baseline_kd=p["baseline"]["kd"],
+            law=p["law"], pairing=p["pairing"], ideal_cog=p["ideal_cog"], pivot=p["pivot"],
+            derivative_cutoff_hz=p["derivative_cutoff_hz"], max_rate=p["max_rate_dps"] * deg),
+        attitude=AttitudeConfig(
+            kp=d["attitude"]["kp"], ki=d["attitude"]["ki"],
+            calibration_time=d["attitude"]["calibration_time_s"],
+            still_gyro=d["attitude"]["still_gyro_dps"] * deg,
+            still_accel=d["attitude"]["still_accel_mps2"],
+            accel_reject=d["attitude"]["accel_reject"],
+            converge_tol=d["attitude"]["converge_tol_deg"] * deg,
+            converge_time=d["attitude"]["converge_time_s"],
+            use_mag=d["attitude"]["use_mag"], mag_kp=d["attitude"]["mag_kp"]),
         board=BoardConfig(port=b["port"], baudrate=b["baudrate"],
                           write_timeout=b["write_timeout_s"], read_timeout=b["read_timeout_s"],
                           inter_frame_gap=b["inter_frame_gap_s"], torque_all_id=b["torque_all_id"],
-                          time_unit=b["time_unit_s"], low_latency=b["low_latency"]),
+                          time_unit=b["time_unit_s"], low_latency=b["low_latency"],
+                          offset_mode=b["offset_mode"], offset_unit_deg=b["offset_unit_deg"],
+                          reconnect_interval=b["reconnect_interval_s"]),
         imu_hardware=ImuHardwareConfig(chip=ih["chip"], i2c_bus=ih["i2c_bus"],
                                        address=ih["address"], retries=ih["retries"],
                                        dlpf_hz=ih["dlpf_hz"]),
