@@ -206,69 +206,97 @@ def leg_fk(robot, leg: int, angles: Sequence[float]) -> np.ndarray:
 
 # --------------------------------------------------------------------------- inverse
 
-def _solve(robot, feet: np.ndarray):
-    """Vectorised IK core: returns (raw angles, reachable, angles on the clamped ray)."""
-    hips, yaws, l1, l2, l3 = _geometry_arrays(robot)
-    lim = robot.joint_limits
-    d = feet - hips
-    c, s = np.cos(yaws), np.sin(yaws)
-    lx = c * d[:, 0] + s * d[:, 1]          # foot in the leg frame (eq. 6)
-    ly = -s * d[:, 0] + c * d[:, 1]
-    lz = d[:, 2]
-    rho = np.hypot(lx, ly)
-    psi = np.arctan2(ly, lx)                 # eq. 4-5: coxa azimuth
-    r = rho - l1
-    # Foot tucked in behind the coxa axis: the other azimuth, negative reach.
-    psi_flip = np.arctan2(-ly, -lx)
-    use_flip = ((psi < lim[0, 0] - _LIMIT_TOL) | (psi > lim[0, 1] + _LIMIT_TOL)) & \
-        (psi_flip >= lim[0, 0] - _LIMIT_TOL) & (psi_flip <= lim[0, 1] + _LIMIT_TOL)
-    psi = np.where(use_flip, psi_flip, psi)
-    r = np.where(use_flip, -rho - l1, r)
+class _Consts(object):
+    """Per-robot constants as Python floats: the per-tick IK runs on plain floats
+    (about 7x faster than numpy on (6,)-sized arrays, which matters on a Jetson)."""
 
-    dist = np.hypot(r, lz)
-    d_min, d_max = abs(l2 - l3), l2 + l3
-    reachable = (dist <= d_max + _REACH_TOL) & (dist >= d_min - _REACH_TOL)
-    # Project unreachable targets onto the reachable band along the same ray.
-    d_safe = np.clip(dist, d_min + 1e-9, d_max - 1e-9)
-    scale = np.where(dist > 0, d_safe / np.where(dist > 0, dist, 1.0), 1.0)
-    r_c = np.where(dist > 0, r * scale, d_safe)
-    z_c = lz * scale
-    dist_c = np.where(reachable, dist, d_safe)
-    r_u = np.where(reachable, r, r_c)
-    z_u = np.where(reachable, lz, z_c)
+    __slots__ = ("robot", "hips", "cs", "l1", "l2", "l3", "lim", "d_min", "d_max")
+
+    def __init__(self, robot):
+        g = robot.geometry
+        self.robot = robot
+        self.hips = [tuple(float(v) for v in leg.hip) for leg in g.legs]
+        self.cs = [(math.cos(leg.yaw), math.sin(leg.yaw)) for leg in g.legs]
+        self.l1, self.l2, self.l3 = float(g.coxa), float(g.femur), float(g.tibia)
+        self.lim = [tuple(float(v) for v in row) for row in robot.joint_limits]
+        self.d_min, self.d_max = abs(self.l2 - self.l3), self.l2 + self.l3
+
+
+_CONSTS = {}  # id(robot) -> _Consts (the config objects are immutable)
+
+
+def _consts(robot) -> _Consts:
+    c = _CONSTS.get(id(robot))
+    if c is None or c.robot is not robot:
+        c = _CONSTS[id(robot)] = _Consts(robot)
+    return c
+
+
+def _solve_leg(k: _Consts, i: int, fx: float, fy: float, fz: float):
+    """IK of one leg on floats: ((qc, qf, qt), reachable, in_limits).
+
+    Unreachable targets are projected onto the reachable band along their ray
+    from the femur axis; the returned angles are not yet clamped to limits.
+    """
+    hx, hy, hz = k.hips[i]
+    c, s = k.cs[i]
+    dx, dy = fx - hx, fy - hy
+    lx = c * dx + s * dy                      # foot in the leg frame (eq. 6)
+    ly = -s * dx + c * dy
+    lz = fz - hz
+    (c_lo, c_hi), (f_lo, f_hi), (t_lo, t_hi) = k.lim
+    psi = math.atan2(ly, lx)                  # eq. 4-5: coxa azimuth
+    r = math.hypot(lx, ly) - k.l1
+    if not c_lo - _LIMIT_TOL <= psi <= c_hi + _LIMIT_TOL:
+        # Foot tucked in behind the coxa axis: the other azimuth, negative reach.
+        flip = math.atan2(-ly, -lx)
+        if c_lo - _LIMIT_TOL <= flip <= c_hi + _LIMIT_TOL:
+            psi, r = flip, -math.hypot(lx, ly) - k.l1
+    dist = math.hypot(r, lz)
+    l2, l3 = k.l2, k.l3
+    reachable = k.d_min - _REACH_TOL <= dist <= k.d_max + _REACH_TOL
+    if not reachable:
+        d_safe = min(max(dist, k.d_min + 1e-9), k.d_max - 1e-9)
+        if dist > 0.0:
+            r, lz = r * d_safe / dist, lz * d_safe / dist
+        else:
+            r = d_safe
+        dist = d_safe
     # eq. 8-9: law of cosines in the leg plane, knee-up branch.
-    cos_knee = np.clip((l2 * l2 + l3 * l3 - dist_c * dist_c) / (2 * l2 * l3), -1.0, 1.0)
-    knee = np.arccos(cos_knee)                                   # interior angle at the knee
-    cos_a = np.clip((l2 * l2 + dist_c * dist_c - l3 * l3) / (2 * l2 * np.maximum(dist_c, 1e-12)),
-                    -1.0, 1.0)
-    phi_f = np.arctan2(z_u, r_u) + np.arccos(cos_a)              # femur elevation
-    qf = -phi_f
-    qf = (qf + math.pi) % (2 * math.pi) - math.pi
+    cos_knee = (l2 * l2 + l3 * l3 - dist * dist) / (2.0 * l2 * l3)
+    knee = math.acos(min(1.0, max(-1.0, cos_knee)))           # interior angle at the knee
+    cos_a = (l2 * l2 + dist * dist - l3 * l3) / (2.0 * l2 * max(dist, 1e-12))
+    phi_f = math.atan2(lz, r) + math.acos(min(1.0, max(-1.0, cos_a)))   # femur elevation
+    qf = (-phi_f + math.pi) % (2.0 * math.pi) - math.pi
     qt = knee - HALF_PI
-    return np.stack([psi, qf, qt], axis=1), reachable
-
-
-def _in_limits(robot, q: np.ndarray) -> np.ndarray:
-    lim = robot.joint_limits
-    return np.all((q >= lim[:, 0] - _LIMIT_TOL) & (q <= lim[:, 1] + _LIMIT_TOL), axis=1)
+    ok = (reachable and c_lo - _LIMIT_TOL <= psi <= c_hi + _LIMIT_TOL
+          and f_lo - _LIMIT_TOL <= qf <= f_hi + _LIMIT_TOL
+          and t_lo - _LIMIT_TOL <= qt <= t_hi + _LIMIT_TOL)
+    return (psi, qf, qt), reachable, ok
 
 
 def legs_ik(robot, feet: np.ndarray) -> IKResult:
-    """All-legs IK for the control loop: never raises, never returns NaN.
+    """All-legs IK for the control loop: never raises on a bad pose, never returns NaN.
 
     feet -- (6, 3) foot targets in {c}, m. See ``IKResult`` for the flags; the
-    supervisor decides what an unreachable or limited leg means.
+    supervisor decides what an unreachable or limited leg means. Raises
+    ``ValueError`` only for malformed input (wrong shape, NaN/inf).
     """
     feet = np.asarray(feet, float)
     if feet.shape != (6, 3):
         raise ValueError("feet must have shape (6, 3), got %s" % (feet.shape,))
-    if not np.all(np.isfinite(feet)):
+    rows = feet.tolist()
+    if not all(math.isfinite(v) for row in rows for v in row):
         raise ValueError("feet targets must be finite, got %s" % (feet,))
-    q, reachable = _solve(robot, feet)
-    in_limits = _in_limits(robot, q) & reachable
-    lim = robot.joint_limits
-    q = np.clip(q, lim[:, 0], lim[:, 1])
-    return IKResult(angles=q, reachable=reachable, in_limits=in_limits)
+    k = _consts(robot)
+    angles, reachable, in_limits = [], [], []
+    for i in range(6):
+        q, reach, ok = _solve_leg(k, i, rows[i][0], rows[i][1], rows[i][2])
+        angles.append([min(max(q[j], k.lim[j][0]), k.lim[j][1]) for j in range(3)])
+        reachable.append(reach)
+        in_limits.append(ok)
+    return IKResult(angles=np.array(angles), reachable=np.array(reachable),
+                    in_limits=np.array(in_limits))
 
 
 def leg_ik(robot, leg: int, foot: Sequence[float]) -> np.ndarray:
@@ -279,23 +307,24 @@ def leg_ik(robot, leg: int, foot: Sequence[float]) -> np.ndarray:
     foot = np.asarray(foot, float)
     if foot.shape != (3,) or not np.all(np.isfinite(foot)):
         raise ValueError("foot must be a finite (3,) position, got %r" % (foot,))
-    feet = legs_fk(robot, np.tile(robot.standing_pose, (6, 1)))
-    feet[leg] = foot
-    q, reachable = _solve(robot, feet)
-    if not reachable[leg]:
+    if not 0 <= leg < 6:
+        raise ValueError("leg must be 0..5, got %r" % (leg,))
+    q, reachable, ok = _solve_leg(_consts(robot), leg, float(foot[0]), float(foot[1]),
+                                  float(foot[2]))
+    if not reachable:
         g = robot.geometry
         raise UnreachableError(leg, foot, "out of reach (femur+tibia span %.1f-%.1f mm)"
                                % (abs(g.femur - g.tibia) * 1e3, (g.femur + g.tibia) * 1e3))
-    if not _in_limits(robot, q)[leg]:
+    if not ok:
         names = ("coxa", "femur", "tibia")
         lim = robot.joint_limits
-        bad = [("%s %.1f deg not in [%.0f, %.0f]" % (names[j], math.degrees(q[leg, j]),
+        bad = [("%s %.1f deg not in [%.0f, %.0f]" % (names[j], math.degrees(q[j]),
                                                      math.degrees(lim[j, 0]),
                                                      math.degrees(lim[j, 1])))
                for j in range(3)
-               if not lim[j, 0] - _LIMIT_TOL <= q[leg, j] <= lim[j, 1] + _LIMIT_TOL]
+               if not lim[j, 0] - _LIMIT_TOL <= q[j] <= lim[j, 1] + _LIMIT_TOL]
         raise JointLimitError(leg, foot, "joint limit: " + "; ".join(bad))
-    return q[leg].copy()
+    return np.array(q)
 
 
 # --------------------------------------------------------------------------- body pose
