@@ -1,0 +1,236 @@
+"""Machine-written calibration file: servo offsets and IMU bias / level.
+
+The hand-written robot config (``config/muto.yaml``) is never rewritten by a
+tool; everything ``hexapod calibrate`` measures lives in its own YAML file
+(``calibration_file`` in the robot config, ``cfg.calibration_path``)::
+
+    schema_version: 1
+    servo_offsets:        # board 0x28 units by servo id (int, +-511, ~0.088 deg/unit)
+      1: 0
+      ...
+    imu:
+      gyro_bias_rad_s: [bx, by, bz]   # body frame, subtracted from the gyro
+      level_rad: [rx, ry]             # mounting tilt correction, R = Ry(ry) Rx(rx)
+
+A missing file means "not calibrated": all offsets zero, no IMU correction.
+
+Saving never loses data (``save_calibration``): the new text goes to a
+temporary file in the same directory, is fsync'ed, the current file is kept as
+``<name>.bak`` (hard link, so the original stays in place until the atomic
+``os.replace``), the directory is fsync'ed. A crash at any instant leaves
+either the old or the new complete file under the real name.
+"""
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Optional, Tuple
+
+import yaml
+
+from hexapod.hal.errors import HalError
+
+SCHEMA_VERSION = 1
+OFFSET_LIMIT = 511
+SERVO_IDS = tuple(range(1, 19))
+
+
+class CalibrationError(HalError, ValueError):
+    """The calibration file is unreadable or invalid (message names file and key)."""
+
+
+@dataclass(frozen=True)
+class ImuCalibration:
+    gyro_bias: Tuple[float, float, float] = (0.0, 0.0, 0.0)   # rad/s, body frame
+    level: Tuple[float, float] = (0.0, 0.0)                   # rad, (rx, ry)
+
+    def level_matrix(self) -> List[List[float]]:
+        """R = Ry(ry) Rx(rx): rotates the measured body frame onto the level one."""
+        rx, ry = self.level
+        cx, sx, cy, sy = math.cos(rx), math.sin(rx), math.cos(ry), math.sin(ry)
+        # Ry @ Rx
+        return [[cy, sy * sx, sy * cx],
+                [0.0, cx, -sx],
+                [-sy, cy * sx, cy * cx]]
+
+    @property
+    def is_identity(self) -> bool:
+        return not any(self.gyro_bias) and not any(self.level)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    servo_offsets: Dict[int, int] = field(default_factory=dict)   # id -> board units
+    imu: Optional[ImuCalibration] = None
+    source: str = "<defaults>"
+    extra: Dict[str, Any] = field(default_factory=dict)   # informational keys (written_at ...)
+
+    def offset(self, servo_id: int) -> int:
+        return int(self.servo_offsets.get(servo_id, 0))
+
+    def with_offsets(self, offsets: Dict[int, int]) -> "Calibration":
+        merged = dict(self.servo_offsets)
+        merged.update({int(k): int(v) for k, v in offsets.items()})
+        return Calibration(servo_offsets=merged, imu=self.imu, source=self.source,
+                           extra=dict(self.extra))
+
+    def with_imu(self, imu: ImuCalibration) -> "Calibration":
+        return Calibration(servo_offsets=dict(self.servo_offsets), imu=imu, source=self.source,
+                           extra=dict(self.extra))
+
+
+# --------------------------------------------------------------------------- parse / dump
+
+def parse_calibration(data: Any, source: str = "<dict>") -> Calibration:
+    problems: List[str] = []
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise CalibrationError("%s: expected a mapping at the top level" % source)
+    known = {"schema_version", "servo_offsets", "imu", "written_at", "written_by"}
+    for key in data:
+        if key not in known:
+            problems.append("unknown key %r" % (key,))
+    ver = data.get("schema_version", SCHEMA_VERSION)
+    if ver != SCHEMA_VERSION:
+        problems.append("schema_version: expected %d, got %r" % (SCHEMA_VERSION, ver))
+    offsets: Dict[int, int] = {}
+    raw_off = data.get("servo_offsets") or {}
+    if not isinstance(raw_off, dict):
+        problems.append("servo_offsets: expected a mapping servo id -> units")
+        raw_off = {}
+    for k, v in raw_off.items():
+        if isinstance(k, bool) or not isinstance(k, int) or not 1 <= k <= 254:
+            problems.append("servo_offsets: key %r is not a servo id 1..254" % (k,))
+            continue
+        if isinstance(v, bool) or not isinstance(v, int) or not -OFFSET_LIMIT <= v <= OFFSET_LIMIT:
+            problems.append("servo_offsets.%d: expected an integer in -%d..%d, got %r"
+                            % (k, OFFSET_LIMIT, OFFSET_LIMIT, v))
+            continue
+        offsets[k] = v
+    imu = None
+    raw_imu = data.get("imu")
+    if raw_imu is not None:
+        if not isinstance(raw_imu, dict):
+            problems.append("imu: expected a mapping")
+        else:
+            for key in raw_imu:
+                if key not in ("gyro_bias_rad_s", "level_rad", "samples", "duration_s"):
+                    problems.append("imu: unknown key %r" % (key,))
+            bias = _floats(raw_imu.get("gyro_bias_rad_s", [0.0, 0.0, 0.0]), 3, 1.0,
+                           "imu.gyro_bias_rad_s", problems)
+            level = _floats(raw_imu.get("level_rad", [0.0, 0.0]), 2, 0.5, "imu.level_rad",
+                            problems)
+            if bias is not None and level is not None:
+                imu = ImuCalibration(gyro_bias=tuple(bias), level=tuple(level))  # type: ignore
+    if problems:
+        raise CalibrationError("%s: invalid calibration file:\n  - %s"
+                               % (source, "\n  - ".join(problems)))
+    extra = {k: data[k] for k in ("written_at", "written_by") if k in data}
+    return Calibration(servo_offsets=offsets, imu=imu, source=source, extra=extra)
+
+
+def _floats(v: Any, n: int, limit: float, where: str, problems: List[str]) -> Optional[List[float]]:
+    if (not isinstance(v, (list, tuple)) or len(v) != n
+            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
+        problems.append("%s: expected a list of %d numbers, got %r" % (where, n, v))
+        return None
+    out = [float(x) for x in v]
+    if not all(math.isfinite(x) and abs(x) <= limit for x in out):
+        problems.append("%s: values must be finite and within +-%g, got %r" % (where, limit, v))
+        return None
+    return out
+
+
+def dump_calibration(cal: Calibration, written_by: str = "hexapod calibrate") -> str:
+    import datetime
+    doc: Dict[str, Any] = {"schema_version": SCHEMA_VERSION}
+    doc["written_at"] = datetime.datetime.now(datetime.timezone.utc).strftime(
+        "%Y-%m-%dT%H:%M:%SZ")
+    doc["written_by"] = written_by
+    doc["servo_offsets"] = {int(k): int(v) for k, v in sorted(cal.servo_offsets.items())}
+    if cal.imu is not None:
+        doc["imu"] = {"gyro_bias_rad_s": [float(x) for x in cal.imu.gyro_bias],
+                      "level_rad": [float(x) for x in cal.imu.level]}
+    head = ("# Machine-written by `hexapod calibrate`; edits by hand are kept only until the\n"
+            "# next save. servo_offsets: board 0x28 units by servo id (~0.088 deg/unit).\n")
+    return head + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
+
+
+# --------------------------------------------------------------------------- file I/O
+
+def load_calibration(path: str) -> Calibration:
+    """Read a calibration file; a missing file gives the defaults (not calibrated)."""
+    try:
+        with open(path, "r", encoding="utf-8") as fh:
+            text = fh.read()
+    except FileNotFoundError:
+        return Calibration(source=path + " (missing: defaults)")
+    except OSError as exc:
+        raise CalibrationError("%s: cannot read calibration file: %s" % (path, exc.strerror)) \
+            from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise CalibrationError("%s: not valid YAML: %s" % (path, exc)) from None
+    return parse_calibration(data, source=path)
+
+
+def _fsync_dir(directory: str) -> None:
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_write_text(path: str, text: str, backup: bool = True) -> None:
+    """Replace ``path`` with ``text`` so that a crash never leaves a partial file."""
+    path = os.path.abspath(path)
+    directory = os.path.dirname(path)
+    os.makedirs(directory, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp",
+                               dir=directory)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        try:
+            os.chmod(tmp, 0o644)
+        except OSError:
+            pass
+        if backup and os.path.exists(path):
+            bak = path + ".bak"
+            bak_tmp = bak + ".tmp"
+            try:
+                os.unlink(bak_tmp)
+            except FileNotFoundError:
+                pass
+            # Hard link: the original stays in place; the .bak swap is atomic too.
+            try:
+                os.link(path, bak_tmp)
+            except OSError:   # filesystems without hard links: copy
+                import shutil
+                shutil.copy2(path, bak_tmp)
+            os.replace(bak_tmp, bak)
+        os.replace(tmp, path)
+        tmp = ""
+        _fsync_dir(directory)
+    finally:
+        if tmp:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+
+
+def save_calibration(path: str, cal: Calibration, written_by: str = "hexapod calibrate") -> None:
+    text = dump_calibration(cal, written_by)
+    parse_calibration(yaml.safe_load(text), source=path)   # never write what we cannot read
+    atomic_write_text(path, text, backup=True)

@@ -1,0 +1,319 @@
+"""Muto baseboard emulator behind a real pseudo-terminal.
+
+``BoardEmulator`` opens a pty pair, puts it in raw mode and runs a thread
+that decodes the frames the host writes (with the same resynchronising
+decoder), keeps the board's state -- 18 servo angles, torque, calibration
+offsets, battery, firmware gait mode, buzzer -- and answers read requests with
+INS 0x12 replies like the board. The real driver opens ``emu.port`` with
+pyserial exactly as it opens ``/dev/muto`` on the robot.
+
+``link`` (optional) is a symlink kept pointing at the current pty, the way
+udev keeps ``/dev/muto`` pointing at ``/dev/ttyUSB*``: ``unplug()`` closes the
+pty (the host sees I/O errors) and removes the link, ``replug()`` creates a new
+pty and points the link at it again.
+
+Fault injection (attributes, change them at any time):
+
+* ``garbage_before_reply`` -- bytes of random garbage sent before each reply
+* ``drop_replies``         -- number of next read requests answered with nothing
+* ``reply_delay``          -- seconds to wait before answering (late replies)
+* ``corrupt_replies``      -- number of next replies sent with a wrong checksum
+* ``unsolicited_before_reply`` -- send an unsolicited 0x12 packet before each reply
+* ``send_unsolicited()``, ``send_garbage(n)`` -- push bytes right now
+* ``unplug()`` / ``replug()``
+
+The emulator holds commands as the board would: angles outside -90..90
+degrees, leg numbers outside 1..6 or ids outside 1..18 are counted in
+``rejected`` and ignored. Motion is instantaneous (reads return the last
+commanded angle); ``log`` keeps every decoded frame.
+"""
+import os
+import random
+import select
+import threading
+import time
+import tty
+from typing import Dict, List, Optional
+
+from . import muto_protocol as P
+
+
+class BoardEmulator:
+    def __init__(self, link: Optional[str] = None, battery_percent: int = 90,
+                 version: bytes = b"\x01\x02", seed: int = 0, angle_limit: int = 90):
+        self.link = link
+        self.battery_percent = battery_percent
+        self.version = bytes(version)
+        self.angle_limit = angle_limit
+        self.angles: Dict[int, int] = {i: 0 for i in range(1, 19)}
+        self.torque: Dict[int, bool] = {i: False for i in range(1, 19)}
+        self.offsets: Dict[int, int] = {i: 0 for i in range(1, 19)}
+        self.last_time_field: Optional[int] = None
+        self.mode = "idle"           # idle | stand | squat | stop | gait:0x12..0x17
+        self.buzzer = 0
+        self.attitude = (150, -250, 9000, 31)    # 0.01 deg roll, pitch, yaw; temperature
+        self.raw_imu = (10, -20, 16384, 1, -2, 3, 100, 200, -300)
+        self.log: List[P.Frame] = []
+        self.rejected = 0
+        self.bytes_received = 0
+        # faults
+        self.garbage_before_reply = 0
+        self.drop_replies = 0
+        self.reply_delay = 0.0
+        self.corrupt_replies = 0
+        self.unsolicited_before_reply = False
+        self._rng = random.Random(seed)
+        self._lock = threading.RLock()
+        self._decoder = P.StreamDecoder(accept_ins=(P.INS_WRITE, P.INS_READ))
+        self._master = -1
+        self._slave = -1
+        self.port = ""
+        self._stop = threading.Event()
+        self._thread: Optional[threading.Thread] = None
+        self._frame_event = threading.Condition(self._lock)
+        self._plug()
+
+    # ----------------------------------------------------------------- lifecycle
+    def _plug(self) -> None:
+        master, slave = os.openpty()
+        tty.setraw(slave)
+        tty.setraw(master)
+        self._master, self._slave = master, slave
+        self.port = os.ttyname(slave)
+        if self.link:
+            tmp = self.link + ".tmp%d" % os.getpid()
+            try:
+                os.unlink(tmp)
+            except FileNotFoundError:
+                pass
+            os.symlink(self.port, tmp)
+            os.replace(tmp, self.link)
+
+    @property
+    def device(self) -> str:
+        """The path a driver should open (the link if there is one)."""
+        return self.link or self.port
+
+    def start(self) -> "BoardEmulator":
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="muto-board-emulator", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+            self._thread = None
+        self._close_fds()
+        if self.link:
+            try:
+                os.unlink(self.link)
+            except OSError:
+                pass
+
+    close = stop
+
+    def __enter__(self) -> "BoardEmulator":
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def _close_fds(self) -> None:
+        with self._lock:
+            for fd in (self._master, self._slave):
+                if fd >= 0:
+                    try:
+                        os.close(fd)
+                    except OSError:
+                        pass
+            self._master = self._slave = -1
+
+    def unplug(self) -> None:
+        """The USB device disappears: the host's open port fails, the link vanishes."""
+        with self._lock:
+            self._close_fds()
+            if self.link:
+                try:
+                    os.unlink(self.link)
+                except OSError:
+                    pass
+
+    def replug(self) -> None:
+        with self._lock:
+            if self._master < 0:
+                self._decoder.reset()
+                self._plug()
+
+    @property
+    def plugged(self) -> bool:
+        return self._master >= 0
+
+    # ----------------------------------------------------------------- io
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            fd = self._master
+            if fd < 0:
+                time.sleep(0.005)
+                continue
+            try:
+                r, _, _ = select.select([fd], [], [], 0.02)
+            except (OSError, ValueError):
+                time.sleep(0.005)
+                continue
+            if not r:
+                continue
+            try:
+                data = os.read(fd, 4096)
+            except OSError:
+                # EIO while no process has the slave open, or after unplug
+                time.sleep(0.005)
+                continue
+            if not data:
+                continue
+            with self._lock:
+                self.bytes_received += len(data)
+                frames = self._decoder.feed(data)
+            for fr in frames:
+                self._handle(fr)
+
+    def _send(self, data: bytes) -> None:
+        with self._lock:
+            fd = self._master
+            if fd < 0:
+                return
+            try:
+                os.write(fd, data)
+            except OSError:
+                pass
+
+    def send_garbage(self, n: int) -> bytes:
+        junk = bytes(self._rng.randrange(256) for _ in range(n))
+        self._send(junk)
+        return junk
+
+    def send_unsolicited(self) -> None:
+        """A packet the host did not ask for (the board sends these at times)."""
+        self._send(P.encode_frame(P.INS_REPLY, P.ADDR_ATTITUDE,
+                                  self._attitude_bytes()))
+
+    def _attitude_bytes(self) -> bytes:
+        r, p, y, temp = self.attitude
+        return P.s16be_bytes(r) + P.s16be_bytes(p) + P.s16be_bytes(y) + bytes((temp & 0xFF,))
+
+    def wait_frames(self, count: int, timeout: float = 2.0) -> bool:
+        """Block until ``len(log) >= count`` (tests)."""
+        deadline = time.monotonic() + timeout
+        with self._frame_event:
+            while len(self.log) < count:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._frame_event.wait(left)
+            return True
+
+    # ----------------------------------------------------------------- board logic
+    def _handle(self, fr: P.Frame) -> None:
+        with self._lock:
+            self.log.append(fr)
+            if fr.ins == P.INS_WRITE:
+                self._write(fr)
+            self._frame_event.notify_all()
+        if fr.ins == P.INS_READ:
+            self._reply_to(fr)
+
+    def _write(self, fr: P.Frame) -> None:
+        a, d = fr.addr, fr.data
+        if a == P.ADDR_LEG and len(d) == 6:
+            leg = d[0]
+            angles = [P.s8(x) for x in d[1:4]]
+            if not 1 <= leg <= 6 or any(abs(x) > self.angle_limit for x in angles):
+                self.rejected += 1
+                return
+            for j, ang in enumerate(angles):
+                self.angles[(leg - 1) * 3 + j + 1] = ang
+            self.last_time_field = (d[4] << 8) | d[5]
+        elif a == P.ADDR_SERVO and len(d) == 4:
+            sid, ang = d[0], P.s8(d[1])
+            if sid not in self.angles or abs(ang) > self.angle_limit:
+                self.rejected += 1
+                return
+            self.angles[sid] = ang
+            self.last_time_field = (d[2] << 8) | d[3]
+        elif a in (P.ADDR_TORQUE_ON, P.ADDR_TORQUE_OFF) and len(d) == 1:
+            on = a == P.ADDR_TORQUE_ON
+            if d[0] in (0x00, 0xFE):
+                for k in self.torque:
+                    self.torque[k] = on
+            elif d[0] in self.torque:
+                self.torque[d[0]] = on
+            else:
+                self.rejected += 1
+        elif a == P.ADDR_OFFSET and len(d) == 3:
+            units = P.s16be(d, 1)
+            if d[0] not in self.offsets or abs(units) > P.OFFSET_LIMIT:
+                self.rejected += 1
+                return
+            self.offsets[d[0]] = units
+        elif a == P.ADDR_BUZZER and len(d) == 1:
+            self.buzzer = d[0]
+        elif a == P.ADDR_STAND:
+            self.mode = "stand"
+        elif a == P.ADDR_SQUAT:
+            self.mode = "squat"
+        elif a == P.ADDR_STOP:
+            self.mode = "stop"
+        elif P.ADDR_GAIT_FIRST <= a <= P.ADDR_GAIT_LAST:
+            self.mode = "gait:0x%02X" % a
+        else:
+            self.rejected += 1
+
+    def _reply_data(self, fr: P.Frame) -> Optional[bytes]:
+        a = fr.addr
+        param = fr.data[0] if fr.data else 0
+        if a == P.ADDR_BATTERY:
+            return bytes((self.battery_percent & 0xFF,))
+        if a == P.ADDR_VERSION:
+            return self.version
+        if a == P.ADDR_SERVO_ANGLES:
+            return bytes(self.angles[i] & 0xFF for i in range(1, 19))
+        if a == P.ADDR_ATTITUDE:
+            return self._attitude_bytes()
+        if a == P.ADDR_RAW_IMU:
+            return b"".join(P.s16be_bytes(v) for v in self.raw_imu)
+        if a == P.ADDR_READ_OFFSET and param in self.offsets:
+            return bytes((param,)) + P.s16be_bytes(self.offsets[param])
+        return None
+
+    def _reply_to(self, fr: P.Frame) -> None:
+        with self._lock:
+            data = self._reply_data(fr)
+            if data is None:
+                self.rejected += 1
+                return
+            if self.drop_replies > 0:
+                self.drop_replies -= 1
+                return
+            reply = bytearray(P.encode_frame(P.INS_REPLY, fr.addr, data))
+            if self.corrupt_replies > 0:
+                self.corrupt_replies -= 1
+                reply[-3] ^= 0x5A
+            delay = self.reply_delay
+            garbage = self.garbage_before_reply
+            unsolicited = self.unsolicited_before_reply
+        if delay > 0:
+            time.sleep(delay)
+        if garbage:
+            self.send_garbage(garbage)
+        if unsolicited:
+            self.send_unsolicited()
+        self._send(bytes(reply))
+
+    # ----------------------------------------------------------------- views
+    def snapshot(self) -> Dict[str, object]:
+        with self._lock:
+            return {"angles": dict(self.angles), "torque": dict(self.torque),
+                    "offsets": dict(self.offsets), "mode": self.mode, "buzzer": self.buzzer,
+                    "frames": len(self.log), "rejected": self.rejected,
+                    "bytes_received": self.bytes_received, "time_field": self.last_time_field}

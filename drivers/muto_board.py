@@ -1,0 +1,427 @@
+"""Muto baseboard driver (pyserial): HAL ``ServoBus`` and ``Battery``, plus the board's reads.
+
+Layers
+------
+* ``muto_protocol`` -- frames, checksums, the resynchronising decoder (no I/O).
+* ``transport``     -- bytes over pyserial (exclusive open, write timeout, low latency).
+* ``MutoBoard``     -- one connection: writes, request/reply reads, reconnect.
+* ``JointCodec``    -- model radians -> servo degrees -> six 0x41 frames (pure, benchmarked).
+* ``MutoServoBus`` / ``MutoBattery`` -- the HAL objects the controller sees.
+
+Servo command convention (config ``servos``, docs/conventions.md)::
+
+    command_deg = sign * model_deg + zero_deg (+ offset_units * offset_unit_deg in "host" mode)
+
+1. clamp the model angle to ``joint_limits`` (model convention, before the sign);
+2. map to servo degrees, clamp to ``servos.command_range``;
+3. quantise to whole degrees, **round half away from zero** (``+0.5 -> 1``,
+   ``-0.5 -> -1``: symmetric for mirrored legs, unlike Python's banker's rounding);
+   if rounding stepped outside a limit, step one degree back inside;
+4. report every clamp in ``BusWriteResult.clamped`` and return the quantised
+   command back in model radians in ``commanded_rad``.
+
+One full update is six 0x41 leg frames (14 bytes each, 84 bytes, 7.3 ms at
+115200 baud). The board leg / slot of every model joint comes from the id map
+(``servos.ids``; board leg = (id - 1) // 3 + 1, slot = (id - 1) % 3), so a
+physical leg swap is a config edit. If the ids are not a permutation of 1..18,
+the driver falls back to eighteen 0x40 frames (216 bytes).
+
+Move time: ``move_time`` s -> time field ``round(move_time / time_unit)``,
+clamped to 0..2000 (the unit is assumed to be ms: VERIFY ON ROBOT, config
+``hardware.board.time_unit_s``).
+
+Faults: any ``OSError``/``SerialException`` on the port marks the board
+disconnected and raises ``hal.BusError``; the next call tries to reopen the
+port, at most once per ``reconnect_interval``. Replies are read after
+clearing stale input, scanning for a valid INS 0x12 frame with the expected
+address and skipping unsolicited packets; no reply within ``read_timeout``
+raises ``BusError`` (the connection stays up).
+"""
+import math
+import threading
+import time
+from typing import Callable, Dict, List, Optional, Tuple
+
+import numpy as np
+
+from hexapod.hal.errors import BusError
+from hexapod.hal.interfaces import Battery, ServoBus
+from hexapod.hal.types import BusWriteResult
+
+from . import muto_protocol as P
+from .calibration import Calibration
+from .transport import Transport, TransportError, open_serial
+
+BATTERY_FULL_V = 8.4          # 2S pack: reported percent of 8.4 V
+
+
+def round_half_away(x: np.ndarray) -> np.ndarray:
+    """Round to whole numbers, halves away from zero (1.5 -> 2, -1.5 -> -2, 0.5 -> 1)."""
+    x = np.asarray(x, dtype=float)
+    return np.sign(x) * np.floor(np.abs(x) + 0.5)
+
+
+class JointCodec:
+    """Pure conversion between model joint angles and board frames (no I/O)."""
+
+    def __init__(self, cfg, calibration: Optional[Calibration] = None):
+        s = cfg.servos
+        self.ids = np.array(s.ids, dtype=int)
+        self.sign = np.array(s.sign, dtype=float)
+        self.zero_deg = np.degrees(np.array(s.zero, dtype=float))
+        lim = np.broadcast_to(np.asarray(cfg.joint_limits, float), (6, 3, 2))
+        self.lim_lo, self.lim_hi = lim[..., 0].copy(), lim[..., 1].copy()
+        self.cmd_lo = max(math.degrees(s.command_range[0]), -128.0)
+        self.cmd_hi = min(math.degrees(s.command_range[1]), 127.0)
+        self.time_unit = float(cfg.board.time_unit)
+        self.host_offset_deg = np.zeros((6, 3))
+        self.offset_mode = getattr(cfg.board, "offset_mode", "board")
+        self.offset_unit_deg = float(getattr(cfg.board, "offset_unit_deg", 0.088))
+        self.set_calibration(calibration)
+        flat = sorted(int(i) for i in self.ids.ravel())
+        self.leg_frames = flat == list(range(1, 19))
+        # board leg (0..5) and slot (0..2) of every model joint
+        self.board_leg = (self.ids - 1) // 3
+        self.board_slot = (self.ids - 1) % 3
+
+    def set_calibration(self, calibration: Optional[Calibration]) -> None:
+        self.host_offset_deg = np.zeros((6, 3))
+        if calibration is not None and self.offset_mode == "host":
+            for leg in range(6):
+                for j in range(3):
+                    self.host_offset_deg[leg, j] = (calibration.offset(int(self.ids[leg, j]))
+                                                    * self.offset_unit_deg)
+
+    def time_field(self, move_time: float) -> int:
+        if not math.isfinite(move_time) or move_time < 0:
+            raise ValueError("move_time must be a finite time >= 0 s, got %r" % (move_time,))
+        return int(min(P.TIME_MAX, max(0, round(move_time / self.time_unit))))
+
+    def model_to_command(self, q: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """(6, 3) rad -> (integer servo degrees (6, 3), clamped (6, 3) bool)."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (6, 3) or not np.all(np.isfinite(q)):
+            raise ValueError("joint targets must be a finite (6, 3) array of radians, got %r"
+                             % (q,))
+        qc = np.clip(q, self.lim_lo, self.lim_hi)
+        clamped = qc != q
+        off = self.zero_deg + self.host_offset_deg
+        deg = self.sign * np.degrees(qc) + off
+        degc = np.clip(deg, self.cmd_lo, self.cmd_hi)
+        clamped |= degc != deg
+        cmd = round_half_away(degc)
+        # rounding must not step outside the command range or a joint limit
+        cmd = np.where(cmd > self.cmd_hi, cmd - 1, cmd)
+        cmd = np.where(cmd < self.cmd_lo, cmd + 1, cmd)
+        back = np.radians((cmd - off) / self.sign)
+        eps = 1e-9
+        over = back > self.lim_hi + eps
+        under = back < self.lim_lo - eps
+        cmd = np.where(over, cmd - self.sign, cmd)
+        cmd = np.where(under, cmd + self.sign, cmd)
+        return cmd.astype(int), clamped
+
+    def command_to_model(self, cmd_deg: np.ndarray) -> np.ndarray:
+        off = self.zero_deg + self.host_offset_deg
+        return np.radians((np.asarray(cmd_deg, float) - off) / self.sign)
+
+    def encode_update(self, q: np.ndarray, move_time: float
+                      ) -> Tuple[bytes, np.ndarray, np.ndarray, int]:
+        """-> (wire bytes, servo degrees (6, 3) int, clamped (6, 3), time field)."""
+        cmd, clamped = self.model_to_command(q)
+        t = self.time_field(move_time)
+        return self.encode_degrees(cmd, t), cmd, clamped, t
+
+    def encode_degrees(self, cmd: np.ndarray, time_units: int) -> bytes:
+        if self.leg_frames:
+            slots = [[0, 0, 0] for _ in range(6)]
+            for leg in range(6):
+                for j in range(3):
+                    slots[self.board_leg[leg, j]][self.board_slot[leg, j]] = int(cmd[leg, j])
+            return b"".join(P.leg_frame(b + 1, a[0], a[1], a[2], time_units)
+                            for b, a in enumerate(slots))
+        return b"".join(P.servo_frame(int(self.ids[leg, j]), int(cmd[leg, j]), time_units)
+                        for leg in range(6) for j in range(3))
+
+    def frames_split(self, data: bytes) -> List[bytes]:
+        n = P.LEG_FRAME_LEN if self.leg_frames else P.SERVO_FRAME_LEN
+        return [data[i:i + n] for i in range(0, len(data), n)]
+
+    def servo_degrees_to_model(self, by_id: Dict[int, int]) -> np.ndarray:
+        cmd = np.array([[by_id[int(self.ids[leg, j])] for j in range(3)] for leg in range(6)],
+                       float)
+        return self.command_to_model(cmd)
+
+
+class MutoBoard:
+    """One connection to the baseboard. Thread-safe (one transaction at a time).
+
+    ``transport_factory()`` opens a ``Transport`` (default: pyserial on
+    ``cfg.board.port``); it is called again to reconnect after a failure.
+    """
+
+    def __init__(self, cfg, port: Optional[str] = None,
+                 transport_factory: Optional[Callable[[], Transport]] = None,
+                 clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep, connect: bool = True):
+        b = cfg.board
+        self.port = port or b.port
+        self.read_timeout = float(b.read_timeout)
+        self.inter_frame_gap = float(b.inter_frame_gap)
+        self.torque_all_id = int(b.torque_all_id)
+        self.reconnect_interval = float(getattr(b, "reconnect_interval", 0.5))
+        self._factory = transport_factory or (lambda: open_serial(
+            self.port, b.baudrate, b.write_timeout, b.low_latency))
+        self._clock, self._sleep = clock, sleep
+        self._lock = threading.RLock()
+        self._transport: Optional[Transport] = None
+        self._last_attempt = -math.inf
+        self.last_error: Optional[str] = None
+        self.decoder = P.StreamDecoder()
+        self.stats = {"connects": 0, "disconnects": 0, "bytes_written": 0, "frames_written": 0,
+                      "replies": 0, "timeouts": 0, "unsolicited": 0}
+        if connect:
+            self.connect()
+
+    # ----------------------------------------------------------------- connection
+    @property
+    def connected(self) -> bool:
+        return self._transport is not None
+
+    def connect(self) -> None:
+        """Open the port now (raises ``BusError`` with the reason)."""
+        with self._lock:
+            if self._transport is not None:
+                return
+            self._last_attempt = self._clock()
+            try:
+                self._transport = self._factory()
+            except (OSError, ValueError) as exc:
+                self.last_error = str(exc)
+                raise BusError("muto board: %s" % exc) from None
+            self.stats["connects"] += 1
+            self.decoder.reset()
+            self.last_error = None
+
+    def _ensure(self) -> Transport:
+        if self._transport is not None:
+            return self._transport
+        wait = self._last_attempt + self.reconnect_interval - self._clock()
+        if wait > 0:
+            raise BusError("muto board on %s disconnected (%s); next reconnect attempt in %.2f s"
+                           % (self.port, self.last_error or "not open", wait))
+        self.connect()
+        assert self._transport is not None
+        return self._transport
+
+    def _fail(self, exc: BaseException) -> BusError:
+        self.last_error = str(exc)
+        if self._transport is not None:
+            try:
+                self._transport.close()
+            except Exception:  # noqa: BLE001 - the device is gone anyway
+                pass
+            self._transport = None
+            self.stats["disconnects"] += 1
+        return BusError("muto board on %s: %s (disconnected; will try to reopen)"
+                        % (self.port, exc))
+
+    def close(self) -> None:
+        with self._lock:
+            if self._transport is not None:
+                self._transport.close()
+                self._transport = None
+
+    # ----------------------------------------------------------------- writes
+    def write_frames(self, frames: List[bytes]) -> int:
+        """Write frames; with a zero inter-frame gap as one write, else frame by frame."""
+        with self._lock:
+            tr = self._ensure()
+            n = 0
+            try:
+                if self.inter_frame_gap <= 0:
+                    data = b"".join(frames)
+                    tr.write(data)
+                    n = len(data)
+                else:
+                    for k, f in enumerate(frames):
+                        if k:
+                            self._sleep(self.inter_frame_gap)
+                        tr.write(f)
+                        n += len(f)
+            except TransportError as exc:
+                if "timeout" in str(exc):
+                    tr.reset_output()
+                    self.stats["bytes_written"] += n
+                    raise BusError("muto board on %s: %s" % (self.port, exc)) from None
+                raise self._fail(exc) from None
+            except OSError as exc:
+                raise self._fail(exc) from None
+            self.stats["bytes_written"] += n
+            self.stats["frames_written"] += len(frames)
+            return n
+
+    def write(self, addr: int, value: int = 0) -> None:
+        self.write_frames([P.simple_write(addr, value)])
+
+    def stand(self) -> None:
+        self.write(P.ADDR_STAND, 0)
+
+    def stop(self) -> None:
+        """Stop any firmware gait, feet down (0x11)."""
+        self.write(P.ADDR_STOP, 0)
+
+    def buzzer(self, value: int) -> None:
+        """0 off, 255 on, n = n x 100 ms."""
+        self.write(P.ADDR_BUZZER, value)
+
+    def torque(self, enabled: bool, servo_id: Optional[int] = None) -> None:
+        sid = self.torque_all_id if servo_id is None else int(servo_id)
+        self.write(P.ADDR_TORQUE_ON if enabled else P.ADDR_TORQUE_OFF, sid)
+
+    def set_offset(self, servo_id: int, units: int) -> None:
+        self.write_frames([P.offset_frame(int(servo_id), int(units))])
+
+    # ----------------------------------------------------------------- reads
+    def request(self, addr: int, param: int = 0, min_len: int = 0,
+                timeout: Optional[float] = None) -> bytes:
+        """Send a read request and return the reply's DATA (INS 0x12, same ADDR)."""
+        timeout = self.read_timeout if timeout is None else timeout
+        with self._lock:
+            tr = self._ensure()
+            try:
+                tr.reset_input()
+                self.decoder.reset()
+                tr.write(P.read_request(addr, param))
+                self.stats["bytes_written"] += 9
+                deadline = self._clock() + timeout
+                while True:
+                    left = deadline - self._clock()
+                    if left <= 0:
+                        break
+                    chunk = tr.read(256, left)
+                    if not chunk:
+                        continue
+                    for fr in self.decoder.feed(chunk):
+                        if fr.ins == P.INS_REPLY and fr.addr == addr and len(fr.data) >= min_len:
+                            self.stats["replies"] += 1
+                            return fr.data
+                        self.stats["unsolicited"] += 1
+            except TransportError as exc:
+                raise self._fail(exc) from None
+            except OSError as exc:
+                raise self._fail(exc) from None
+            self.stats["timeouts"] += 1
+            raise BusError("muto board on %s: no valid reply to read 0x%02X within %.0f ms"
+                           % (self.port, addr, timeout * 1e3))
+
+    def read_battery_percent(self) -> int:
+        return self.request(P.ADDR_BATTERY, 1, min_len=1)[-1]
+
+    def read_battery_voltage(self) -> float:
+        return self.read_battery_percent() / 100.0 * BATTERY_FULL_V
+
+    def read_version(self) -> str:
+        data = self.request(P.ADDR_VERSION, 0, min_len=1)
+        return ".".join(str(b) for b in data)
+
+    def read_servo_angles(self) -> Dict[int, int]:
+        """Servo id (1-18) -> angle in signed degrees, as the board reports them."""
+        data = self.request(P.ADDR_SERVO_ANGLES, 18, min_len=18)
+        return {i + 1: P.s8(data[i]) for i in range(18)}
+
+    def read_attitude(self) -> Tuple[float, float, float, int]:
+        """Board IMU (slow, ~5 Hz fusion): roll, pitch, yaw rad in the *board's* axes, temp."""
+        d = self.request(P.ADDR_ATTITUDE, 7, min_len=7)
+        r, p, y = (math.radians(P.s16be(d, k) / 100.0) for k in (0, 2, 4))
+        return r, p, y, d[6]
+
+    def read_raw_imu(self) -> Tuple[Tuple[int, int, int], Tuple[int, int, int],
+                                    Tuple[int, int, int]]:
+        """Board IMU raw counts: accel xyz, gyro xyz, mag xyz (scale unpublished)."""
+        d = self.request(P.ADDR_RAW_IMU, 18, min_len=18)
+        v = [P.s16be(d, 2 * k) for k in range(9)]
+        return (v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7], v[8])
+
+    def read_offset(self, servo_id: int) -> int:
+        """0x70: calibration offset (units) stored on the board for one servo."""
+        d = self.request(P.ADDR_READ_OFFSET, int(servo_id), min_len=3)
+        if d[0] != servo_id:
+            raise BusError("muto board: offset reply for servo %d, asked for %d" % (d[0], servo_id))
+        return P.s16be(d, 1)
+
+
+class MutoServoBus(ServoBus):
+    """HAL servo bus on the Muto baseboard (six 0x41 frames per update)."""
+
+    def __init__(self, cfg, board: MutoBoard, calibration: Optional[Calibration] = None,
+                 safe_pose: Optional[np.ndarray] = None):
+        self.cfg = cfg
+        self.board = board
+        self.codec = JointCodec(cfg, calibration)
+        self.safe_pose = safe_pose
+        self.last_command_deg: Optional[np.ndarray] = None
+
+    def write_joint_targets(self, q: np.ndarray, move_time: float) -> BusWriteResult:
+        data, cmd, clamped, t = self.codec.encode_update(q, move_time)
+        n = self.board.write_frames(self.codec.frames_split(data))
+        self.last_command_deg = cmd
+        return BusWriteResult(clamped=clamped, commanded_rad=self.codec.command_to_model(cmd),
+                              bytes_written=n, info={"time_field": t, "frames": n // (
+                                  P.LEG_FRAME_LEN if self.codec.leg_frames else P.SERVO_FRAME_LEN)})
+
+    def set_torque(self, enabled: bool, joint: Optional[Tuple[int, int]] = None) -> None:
+        if joint is None:
+            self.board.torque(enabled)
+        else:
+            leg, j = joint
+            self.board.torque(enabled, int(self.codec.ids[leg, j]))
+
+    def read_joint_positions(self) -> Optional[np.ndarray]:
+        return self.codec.servo_degrees_to_model(self.board.read_servo_angles())
+
+    def close(self) -> None:
+        """Stop firmware gaits, optionally move to ``safe_pose`` (1 s), release the port."""
+        try:
+            if self.board.connected:
+                self.board.stop()
+                if self.safe_pose is not None:
+                    self.write_joint_targets(self.safe_pose, 1.0)
+        except BusError:
+            pass
+        finally:
+            self.board.close()
+
+
+class MutoBattery(Battery):
+    """Battery voltage from the board (0x01), read at most every ``min_interval`` s."""
+
+    def __init__(self, board: MutoBoard, min_interval: float = 1.0, max_age: float = 5.0,
+                 clock: Callable[[], float] = time.monotonic):
+        self.board = board
+        self.min_interval, self.max_age = min_interval, max_age
+        self._clock = clock
+        self._value: Optional[float] = None
+        self._t_value = -math.inf
+        self._t_try = -math.inf
+        self.errors = 0
+
+    def voltage(self) -> Optional[float]:
+        now = self._clock()
+        if now - self._t_try >= self.min_interval:
+            self._t_try = now
+            try:
+                self._value = self.board.read_battery_voltage()
+                self._t_value = now
+            except BusError:
+                self.errors += 1   # the servo bus reports the fault; here: "not known"
+        if self._value is not None and now - self._t_value <= self.max_age:
+            return self._value
+        return None
+
+
+def open_board(cfg, port: Optional[str] = None, calibration: Optional[Calibration] = None
+               ) -> Tuple[MutoBoard, MutoServoBus, MutoBattery]:
+    """Composition helper for ``tools``: board connection + HAL servo bus + battery."""
+    board = MutoBoard(cfg, port=port)
+    return board, MutoServoBus(cfg, board, calibration), MutoBattery(board)
