@@ -1,1 +1,15 @@
-"""sim_hal."""
+"""MuJoCo simulation HAL: the Muto robot generated from ``RobotConfig`` and a roof library.
+
+    from hexapod.sim_hal import SimHal, make_terrain, TERRAIN_NAMES
+    sim = SimHal(cfg, terrain="pitch-4/12", seed=0, realism=True, initial="standing")
+    sim.hal      # hexapod.hal.Hal for the controller (simulated clock)
+    sim.truth    # ground truth for metrics and tests
+
+Importing this package does not import mujoco; constructing a ``SimHal`` does.
+"""
+from .hal import SimHal
+from .params import SimParams
+from .terrain import TERRAIN_NAMES, Terrain, make_terrain
+
+
+__all__ = ["SimHal", "SimParams", "TERRAIN_NAMES", "Terrain", "make_terrain"]

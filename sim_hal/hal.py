@@ -1,0 +1,324 @@
+"""``SimHal``: the MuJoCo robot behind the same ``hal/`` interfaces as the hardware.
+
+The controller sees ``sim.hal`` (a ``hexapod.hal.Hal``) and cannot tell it is
+simulated:
+
+* ``SimClock`` -- simulated time. ``sleep_until(deadline)`` steps the physics
+  up to the deadline (whole timesteps, ``mj_step(..., nstep)`` between
+  events), so a fixed-rate loop runs as fast as physics allows.
+* ``SimServoBus`` -- (6, 3) model-rad targets; clamped to the joint limits
+  (reported in ``BusWriteResult.clamped``), quantised to the bus resolution
+  and delayed by the bus latency (realism options); the servo then moves its
+  set point linearly to the target over ``move_time``. Torque off zeroes the
+  actuator gains. Read-back returns the measured joint angles (quantised).
+* ``SimImu`` -- MuJoCo accelerometer / gyro / magnetometer at the IMU site
+  (body frame {c}), sampled at ``cfg.imu.rate_hz`` instants, with Gaussian
+  noise and a constant per-run gyro bias drawn from a seeded
+  ``numpy.random.Generator`` (MuJoCo's ``noise`` attribute adds nothing).
+* ``SimBattery`` -- a constant pack voltage.
+
+Ground truth for metrics and tests is ``sim.truth`` (``truth.Truth``), which
+the controller never gets. Deterministic: the same config, terrain, seed and
+command sequence give the same trajectory bit for bit.
+"""
+import math
+from dataclasses import replace
+from typing import Any, List, Optional, Tuple, Union
+
+import numpy as np
+
+from hexapod.firmware_py import kinematics as kin
+from hexapod.hal import Battery, BusWriteResult, Clock, Hal, Imu, ImuSample, ServoBus
+
+from .model import build_model, joint_name
+from .params import SimParams
+from .terrain import Terrain, make_terrain
+
+_EPS = 1e-9
+
+
+class SimClock(Clock):
+    def __init__(self, sim: "SimHal"):
+        self._sim = sim
+
+    def now(self) -> float:
+        return self._sim.data.time
+
+    def sleep_until(self, deadline: float) -> None:
+        self._sim.advance_to(deadline)
+
+
+class SimServoBus(ServoBus):
+    def __init__(self, sim: "SimHal"):
+        self._sim = sim
+        self.writes = 0
+
+    def write_joint_targets(self, q: np.ndarray, move_time: float) -> BusWriteResult:
+        sim = self._sim
+        q = np.array(q, dtype=float)
+        if q.shape != (6, 3) or not np.all(np.isfinite(q)):
+            raise ValueError("joint targets must be a finite (6, 3) array, got %r" % (q,))
+        if not math.isfinite(move_time) or move_time < 0:
+            raise ValueError("move_time must be a finite number >= 0 s, got %r" % (move_time,))
+        lim = sim.cfg.limits_per_joint
+        lo, hi = lim[..., 0], lim[..., 1]
+        clamped = (q < lo) | (q > hi)
+        q = np.clip(q, lo, hi)
+        if sim.quantise:
+            res = sim.cfg.servos.resolution
+            q = np.clip(np.round(q / res) * res, lo, hi)
+        self.writes += 1
+        sim._command(q, float(move_time))
+        return BusWriteResult(clamped=clamped, commanded_rad=q.copy(), bytes_written=0,
+                              info={"apply_time": sim.data.time + sim.latency})
+
+    def set_torque(self, enabled: bool, joint: Optional[Tuple[int, int]] = None) -> None:
+        self._sim._set_torque(bool(enabled), joint)
+
+    def read_joint_positions(self) -> Optional[np.ndarray]:
+        sim = self._sim
+        q = sim.data.qpos[sim._qadr].reshape(6, 3).copy()
+        if sim.quantise:
+            res = sim.cfg.servos.resolution
+            q = np.round(q / res) * res
+        return q
+
+
+class SimImu(Imu):
+    def __init__(self, sim: "SimHal", rng: np.random.Generator):
+        self._sim = sim
+        p = sim.params
+        self._noisy = sim.realism
+        self._rng = rng
+        self.bias = rng.normal(0.0, p.gyro_bias, 3) if self._noisy else np.zeros(3)
+        self._period = 1.0 / sim.cfg.imu.rate_hz
+        self._last: Optional[ImuSample] = None
+        self._last_k = -1
+        self.reads = 0
+
+    def read(self) -> ImuSample:
+        sim = self._sim
+        p = sim.params
+        t = sim.data.time
+        self.reads += 1
+        if sim.realism and p.imu_sample_hold:
+            k = int(math.floor(t / self._period + 1e-6))
+            if k == self._last_k and self._last is not None:
+                return self._last
+            ts = k * self._period
+        else:
+            k, ts = -1, t
+        sd = sim.data.sensordata
+        accel = sd[sim._s_acc:sim._s_acc + 3].copy()
+        gyro = sd[sim._s_gyr:sim._s_gyr + 3].copy()
+        mag = sd[sim._s_mag:sim._s_mag + 3].copy()
+        if self._noisy:
+            n = self._rng.normal(0.0, 1.0, 9)
+            accel += p.accel_noise * n[0:3]
+            gyro += self.bias + p.gyro_noise * n[3:6]
+            mag += p.mag_noise * n[6:9]
+        s = ImuSample(t=ts, accel=accel, gyro=gyro, mag=mag, temperature=p.temperature)
+        self._last, self._last_k = s, k
+        return s
+
+
+class SimBattery(Battery):
+    def __init__(self, volts: float):
+        self.volts = volts
+
+    def voltage(self) -> Optional[float]:
+        return self.volts
+
+
+class SimHal:
+    """A simulated robot on a terrain; ``.hal`` for the controller, ``.truth`` for metrics.
+
+    cfg      -- ``RobotConfig`` (geometry, masses, servos, limits, IMU rate)
+    terrain  -- scene name (see ``terrain.TERRAIN_NAMES``) or a ``Terrain``
+    seed     -- seeds the IMU noise and gyro bias
+    realism  -- command quantisation, bus latency, IMU noise / bias / sample rate
+    initial  -- "standing" (standing pose, feet on the surface, settled) or
+                "sitting" (body resting on the surface, legs folded, torque on)
+    params   -- ``SimParams`` overrides (numerics, servo model, noise levels)
+    """
+
+    def __init__(self, cfg, terrain: Union[str, Terrain] = "flat", seed: int = 0,
+                 realism: bool = True, initial: str = "standing",
+                 params: Optional[SimParams] = None, **param_overrides: Any):
+        import mujoco
+        self._mj = mujoco
+        if initial not in ("standing", "sitting"):
+            raise ValueError("initial must be 'standing' or 'sitting', got %r" % (initial,))
+        self.cfg = cfg
+        self.terrain = make_terrain(terrain) if isinstance(terrain, str) else terrain
+        if not isinstance(self.terrain, Terrain):
+            raise TypeError("terrain must be a name or a Terrain, got %r" % (terrain,))
+        p = params or SimParams()
+        if param_overrides:
+            p = replace(p, **param_overrides)
+        self.params = p
+        self.seed = int(seed)
+        self.realism = bool(realism)
+        self.quantise = self.realism and p.quantise
+        if self.realism:
+            self.latency = (p.bus_latency if p.bus_latency is not None
+                            else p.bus_frame_bytes * 10.0 / cfg.board.baudrate)
+        else:
+            self.latency = 0.0
+        self.model = build_model(cfg, self.terrain, p)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        names = [joint_name(leg.name, j) for leg in cfg.geometry.legs for j in range(3)]
+        jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
+        self._qadr = np.array([m.jnt_qposadr[i] for i in jid])
+        self._vadr = np.array([m.jnt_dofadr[i] for i in jid])
+        self._torso = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "torso")
+
+        def sadr(name: str) -> int:
+            return int(m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, name)])
+        self._s_acc, self._s_gyr, self._s_mag = sadr("accel"), sadr("gyro"), sadr("mag")
+        self._s_quat = sadr("orientation")
+        self._s_touch = np.array([sadr("%s_touch" % leg.name) for leg in cfg.geometry.legs])
+        self._gain0 = m.actuator_gainprm[:, 0].copy()
+        self._bias0 = m.actuator_biasprm[:, :3].copy()
+        self._torque = np.ones(18, bool)
+        # command pipeline: pending (apply_time, q, move_time); active interpolation
+        self._pending: List[Tuple[float, np.ndarray, float]] = []
+        self._ramp: Optional[Tuple[float, float, np.ndarray, np.ndarray]] = None
+        rng = np.random.default_rng(self.seed)
+        self.clock = SimClock(self)
+        self.servos = SimServoBus(self)
+        self.imu = SimImu(self, rng)
+        self.battery = SimBattery(p.battery_voltage)
+        self.hal = Hal(clock=self.clock, servos=self.servos, imu=self.imu, battery=self.battery)
+        from .truth import Truth
+        self.truth = Truth(self)
+        self.steps = 0
+        self._place(initial)
+
+    # ------------------------------------------------------------- placement
+    def sitting_pose(self) -> np.ndarray:
+        """(6, 3) joint angles of the sitting pose: femur raised, feet just on the ground."""
+        cfg = self.cfg
+        g = cfg.geometry
+        qf = max(cfg.joint_limits[1, 0], math.radians(-40.0))
+        half_z = float(cfg.mass.body_size[2]) / 2
+        dz = -(half_z - g.foot_radius) - g.femur * math.sin(-qf)     # knee -> foot vertical
+        phi_t = math.asin(max(-1.0, min(1.0, dz / g.tibia)))
+        qt = phi_t + qf + math.pi / 2
+        qt = float(np.clip(qt, cfg.joint_limits[2, 0], cfg.joint_limits[2, 1]))
+        return np.tile([0.0, qf, qt], (6, 1))
+
+    def _place(self, initial: str) -> None:
+        mj = self._mj
+        m, d = self.model, self.data
+        cfg = self.cfg
+        t = self.terrain
+        x0, y0, yaw = t.start
+        pitch = t.slope_angle(y0)
+        rot = kin.rot_x(pitch) @ kin.rot_z(yaw)
+        if initial == "standing":
+            q = kin.standing_joint_angles(cfg)
+            feet = kin.legs_fk(cfg, q)
+            lift = -float(np.min(feet[:, 2])) + cfg.geometry.foot_radius
+        else:
+            q = self.sitting_pose()
+            lift = float(cfg.mass.body_size[2]) / 2
+        ground = np.array([x0, y0, float(t.height(x0, y0))])
+        pos = ground + rot @ np.array([0.0, 0.0, lift + 1e-4])
+        mj.mj_resetData(m, d)
+        d.qpos[0:3] = pos
+        quat = np.empty(4)
+        mj.mju_mat2Quat(quat, rot.ravel())
+        d.qpos[3:7] = quat
+        d.qpos[self._qadr] = q.ravel()
+        d.ctrl[:] = q.ravel()
+        mj.mj_forward(m, d)
+        n = int(round(self.params.settle_time / m.opt.timestep))
+        if n > 0:
+            mj.mj_step(m, d, nstep=n)
+        d.time = 0.0
+        mj.mj_forward(m, d)
+        self.steps = 0
+
+    # ------------------------------------------------------------- commands
+    def _command(self, q: np.ndarray, move_time: float) -> None:
+        q = q.ravel()
+        if self.latency > 0:
+            self._pending.append((self.data.time + self.latency, q, move_time))
+        else:
+            self._start_ramp(q, move_time)
+
+    def _start_ramp(self, q: np.ndarray, move_time: float) -> None:
+        d = self.data
+        if self.params.servo_interpolation and move_time > self.model.opt.timestep * 1.5:
+            self._ramp = (d.time, move_time, d.ctrl.copy(), q.copy())
+        else:
+            self._ramp = None
+            d.ctrl[:] = q
+
+    def _set_torque(self, enabled: bool, joint: Optional[Tuple[int, int]]) -> None:
+        if joint is None:
+            self._torque[:] = enabled
+        else:
+            leg, j = joint
+            if not (0 <= leg < 6 and 0 <= j < 3):
+                raise ValueError("joint must be (leg 0..5, joint 0..2), got %r" % (joint,))
+            self._torque[leg * 3 + j] = enabled
+        m = self.model
+        on = self._torque
+        m.actuator_gainprm[:, 0] = np.where(on, self._gain0, 0.0)
+        m.actuator_biasprm[:, :3] = np.where(on[:, None], self._bias0, 0.0)
+
+    # ------------------------------------------------------------- stepping
+    def _apply_due(self) -> None:
+        t = self.data.time
+        while self._pending and self._pending[0][0] <= t + _EPS:
+            _, q, mt = self._pending.pop(0)
+            self._start_ramp(q, mt)
+
+    def advance_to(self, deadline: float) -> None:
+        """Step physics until ``time >= deadline`` (within one timestep)."""
+        mj = self._mj
+        m, d = self.model, self.data
+        dt = m.opt.timestep
+        while True:
+            self._apply_due()
+            remaining = deadline - d.time
+            n = int(math.ceil(remaining / dt - 1e-6))
+            if n <= 0:
+                return
+            if self._ramp is not None:
+                t0, mt, a, b = self._ramp
+                s = (d.time + dt - t0) / mt    # set point reached at the end of this step
+                if s >= 1.0:
+                    d.ctrl[:] = b
+                    self._ramp = None
+                else:
+                    d.ctrl[:] = a + (b - a) * s
+                n = 1
+            if self._pending:
+                k = int(math.ceil((self._pending[0][0] - d.time) / dt - 1e-6))
+                n = max(1, min(n, k))
+            mj.mj_step(m, d, nstep=n)
+            self.steps += n
+
+    def step_seconds(self, seconds: float) -> None:
+        self.advance_to(self.data.time + seconds)
+
+    @property
+    def time(self) -> float:
+        return self.data.time
+
+    # ------------------------------------------------------------- seeing
+    def render_png(self, path: str, width: int = 960, height: int = 640, **camera: Any) -> None:
+        from .render import render_png
+        render_png(self, path, width=width, height=height, **camera)
+
+    def video_writer(self, path: str, fps: int = 30, width: int = 960, height: int = 640):
+        from .render import VideoWriter
+        return VideoWriter(self, path, fps=fps, width=width, height=height)
+
+    def close(self) -> None:
+        from .render import close_renderers
+        close_renderers(self)

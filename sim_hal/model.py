@@ -1,0 +1,188 @@
+"""MJCF generation: the Muto robot from ``RobotConfig`` plus a ``Terrain``.
+
+Geometry is taken from the same config the controller uses, with the same
+joint conventions as ``firmware_py.kinematics`` (a test compares MuJoCo's foot
+sites with ``legs_fk``):
+
+* body ``torso``: frame {c} (origin at the body centre in the coxa plane,
+  +x right, +y forward, +z up), free joint;
+* per leg, body ``<leg>_coxa`` at the hip (coxa rotation axis point), yawed by
+  the leg's ``yaw``; hinge about local +z (CCW positive);
+* ``<leg>_femur`` at ``coxa`` along local x; hinge about local +y (the leg's
+  +y' axis): positive rotation turns +x towards -z, i.e. **lowers** the femur;
+* ``<leg>_tibia`` at ``femur`` along the femur's x; hinge about local **-y**:
+  positive moves the foot outwards (**opens** the knee). At zero the tibia
+  points straight down (-z of the femur frame);
+* ``<leg>_foot`` site and sphere at ``tibia`` down the tibia: the FK foot
+  centre.
+
+Servos: position actuators, kp = stall torque / saturation error, force
+limited to the stall torque; joint damping = stall torque / no-load speed
+(the back-EMF line of a DC motor: at full torque the joint cannot exceed the
+no-load speed), armature and friction loss from ``SimParams``.
+
+Contacts: terrain geoms have ``priority=1`` so their friction (mu = 0.8 on a
+roof) is used, not the max of the pair. Robot geoms never collide with each
+other (contype 1 / conaffinity 0; terrain contype 0 / conaffinity 1).
+"""
+import math
+from typing import List
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from .params import SimParams
+from .terrain import Terrain
+
+LEG_JOINTS = ("coxa", "femur", "tibia")
+
+
+def _f(v) -> str:
+    return " ".join("%.10g" % float(x) for x in np.atleast_1d(v))
+
+
+def _quat_z(a: float) -> str:
+    return _f([math.cos(a / 2), 0.0, 0.0, math.sin(a / 2)])
+
+
+def _quat_x(a: float) -> str:
+    return _f([math.cos(a / 2), math.sin(a / 2), 0.0, 0.0])
+
+
+def _rod_inertia(m: float, length: float, radius: float, axis: int) -> List[float]:
+    """Diagonal inertia of a solid rod along ``axis`` about its centre."""
+    ia = 0.5 * m * radius * radius
+    ip = m * (3 * radius * radius + length * length) / 12.0
+    out = [ip, ip, ip]
+    out[axis] = ia
+    return out
+
+
+def joint_name(leg_name: str, j: int) -> str:
+    return "%s_%s" % (leg_name, LEG_JOINTS[j])
+
+
+def robot_xml(cfg, params: SimParams) -> str:
+    g = cfg.geometry
+    m = cfg.mass
+    kp = cfg.servos.stall_torque / math.radians(params.servo_saturation_error_deg)
+    damping = cfg.servos.stall_torque / cfg.servos.no_load_speed
+    tau = cfg.servos.stall_torque
+    lim = np.degrees(cfg.joint_limits)
+    bx, by, bz = (float(v) for v in m.body_size)
+    ib = [m.body * (by * by + bz * bz) / 12, m.body * (bx * bx + bz * bz) / 12,
+          m.body * (bx * bx + by * by) / 12]
+    r_foot = g.foot_radius
+    out = []
+    out.append('<body name="torso" pos="0 0 0.5">')
+    out.append('<freejoint name="root"/>')
+    out.append('<inertial pos="%s" mass="%.10g" diaginertia="%s"/>'
+               % (_f(m.cog_offset), m.body, _f(ib)))
+    out.append('<geom name="torso_geom" type="box" size="%s" rgba="0.15 0.17 0.2 1" '
+               'contype="1" conaffinity="0" mass="0"/>' % _f([bx / 2, by / 2, bz / 2]))
+    out.append('<geom name="head" type="box" pos="0 %.10g 0.02" size="0.03 0.015 0.015" '
+               'rgba="0.9 0.6 0.1 1" contype="0" conaffinity="0" mass="0"/>' % (by / 2))
+    out.append('<site name="imu" pos="%s" size="0.01"/>' % _f(m.cog_offset))
+    for leg in g.legs:
+        n = leg.name
+        out.append('<body name="%s_coxa" pos="%s" quat="%s">' % (n, _f(leg.hip), _quat_z(leg.yaw)))
+        out.append('<inertial pos="%s" mass="%.10g" diaginertia="%s"/>'
+                   % (_f([g.coxa / 2, 0, 0]), m.coxa, _f(_rod_inertia(m.coxa, g.coxa, 0.015, 0))))
+        out.append('<joint name="%s_coxa" axis="0 0 1" range="%s"/>' % (n, _f(lim[0])))
+        out.append('<geom type="capsule" fromto="0 0 0 %.10g 0 0" size="0.013" '
+                   'rgba="0.2 0.2 0.22 1" contype="1" conaffinity="0" mass="0"/>' % g.coxa)
+        out.append('<body name="%s_femur" pos="%.10g 0 0">' % (n, g.coxa))
+        out.append('<inertial pos="%s" mass="%.10g" diaginertia="%s"/>'
+                   % (_f([g.femur / 2, 0, 0]), m.femur,
+                      _f(_rod_inertia(m.femur, g.femur, 0.015, 0))))
+        out.append('<joint name="%s_femur" axis="0 1 0" range="%s"/>' % (n, _f(lim[1])))
+        out.append('<geom type="capsule" fromto="0 0 0 %.10g 0 0" size="0.011" '
+                   'rgba="0.75 0.75 0.78 1" contype="1" conaffinity="0" mass="0"/>' % g.femur)
+        out.append('<body name="%s_tibia" pos="%.10g 0 0">' % (n, g.femur))
+        out.append('<inertial pos="%s" mass="%.10g" diaginertia="%s"/>'
+                   % (_f([0, 0, -g.tibia / 2]), m.tibia,
+                      _f(_rod_inertia(m.tibia, g.tibia, 0.01, 2))))
+        out.append('<joint name="%s_tibia" axis="0 -1 0" range="%s"/>' % (n, _f(lim[2])))
+        out.append('<geom type="capsule" fromto="0 0 0 0 0 %.10g" size="0.008" '
+                   'rgba="0.2 0.45 0.8 1" contype="1" conaffinity="0" mass="0"/>'
+                   % (-(g.tibia - 2 * r_foot)))
+        out.append('<geom name="%s_foot" type="sphere" pos="0 0 %.10g" size="%.10g" '
+                   'rgba="0.1 0.1 0.1 1" contype="1" conaffinity="0" condim="3" mass="0" '
+                   'friction="0.8 0.005 0.0001"/>' % (n, -g.tibia, r_foot))
+        out.append('<site name="%s_foot" pos="0 0 %.10g" size="%.10g" rgba="0 0 0 0"/>'
+                   % (n, -g.tibia, r_foot + 0.003))
+        out.append('</body></body></body>')
+    out.append('</body>')
+    body = "\n".join(out)
+
+    act = []
+    for leg in g.legs:
+        for j in range(3):
+            jn = joint_name(leg.name, j)
+            act.append('<position name="%s" joint="%s" kp="%.10g" forcerange="%.10g %.10g" '
+                       'ctrlrange="%s"/>' % (jn, jn, kp, -tau, tau, _f(lim[j])))
+    sens = ['<accelerometer name="accel" site="imu"/>', '<gyro name="gyro" site="imu"/>',
+            '<magnetometer name="mag" site="imu"/>', '<framequat name="orientation" '
+            'objtype="site" objname="imu"/>']
+    sens += ['<touch name="%s_touch" site="%s_foot"/>' % (leg.name, leg.name) for leg in g.legs]
+    defaults = ('<default><joint damping="%.10g" armature="%.10g" frictionloss="%.10g" '
+                'limited="true"/><position ctrllimited="true" forcelimited="true"/>'
+                '<geom solref="0.005 1" solimp="0.95 0.99 0.001"/></default>'
+                % (damping, params.armature, params.frictionloss))
+    return body, "\n".join(act), "\n".join(sens), defaults
+
+
+def terrain_xml(terrain: Terrain) -> str:
+    mu = terrain.friction
+    fr = 'friction="%.10g 0.005 0.0001" priority="1" contype="0" conaffinity="1"' % mu
+    out = []
+    if terrain.infinite_floor:
+        out.append('<geom name="floor" type="plane" size="0 0 0.05" pos="0 0 %.10g" '
+                   'material="grid" %s/>' % (terrain.floor_z, fr))
+    else:
+        out.append('<geom name="floor" type="plane" size="0 0 0.05" pos="0 0 %.10g" '
+                   'material="grid" %s/>' % (terrain.floor_z, fr))
+        for box in terrain.boxes + [b for b, _, _ in terrain.bumps]:
+            out.append('<geom name=%s type="box" pos="%s" size="%s" quat="%s" rgba="%s" %s/>'
+                       % (quoteattr(box.name), _f(box.pos), _f(box.half), _quat_x(box.angle_x),
+                          _f(box.rgba), fr))
+    return "\n".join(out)
+
+
+def build_xml(cfg, terrain: Terrain, params: SimParams) -> str:
+    body, act, sens, defaults = robot_xml(cfg, params)
+    return """<mujoco model="%(name)s">
+<compiler angle="degree" autolimits="true"/>
+<option timestep="%(dt).10g" integrator="%(integ)s" cone="%(cone)s" impratio="%(imp).10g"
+        iterations="%(it)d" ls_iterations="%(ls)d" magnetic="%(mag)s"/>
+<visual><global offwidth="1280" offheight="720"/><quality shadowsize="2048"/>
+<headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/></visual>
+<asset>
+<texture name="grid" type="2d" builtin="checker" rgb1="0.42 0.45 0.5" rgb2="0.32 0.35 0.4"
+         width="256" height="256"/>
+<material name="grid" texture="grid" texrepeat="8 8" texuniform="true"/>
+<texture name="sky" type="skybox" builtin="gradient" rgb1="0.6 0.75 0.9" rgb2="0.95 0.95 1"
+         width="64" height="64"/>
+</asset>
+%(defaults)s
+<worldbody>
+<light name="sun" pos="1 -1 4" dir="-0.2 0.3 -1" directional="true" diffuse="0.6 0.6 0.6"/>
+%(terrain)s
+%(body)s
+</worldbody>
+<actuator>
+%(act)s
+</actuator>
+<sensor>
+%(sens)s
+</sensor>
+</mujoco>
+""" % dict(name=cfg.name, dt=params.timestep, integ=params.integrator, cone=params.cone,
+           imp=params.impratio, it=params.solver_iterations, ls=params.ls_iterations,
+           mag=_f(params.magnetic_field_ut), defaults=defaults, terrain=terrain_xml(terrain),
+           body=body, act=act, sens=sens)
+
+
+def build_model(cfg, terrain: Terrain, params: SimParams):
+    import mujoco
+    return mujoco.MjModel.from_xml_string(build_xml(cfg, terrain, params))

@@ -1,0 +1,52 @@
+"""Simulator-only parameters (not robot facts: those come from ``RobotConfig``).
+
+Robot physical numbers -- link lengths, masses, stall torque, no-load speed,
+joint limits, servo resolution, IMU rate, bus baud rate -- are read from the
+robot config. What is here is how the simulator models things the config
+does not describe. Override with ``SimParams(**changes)`` or
+``dataclasses.replace``.
+"""
+from dataclasses import dataclass
+from typing import Optional
+
+
+@dataclass(frozen=True)
+class SimParams:
+    # --- numerics ------------------------------------------------------
+    timestep: float = 0.002          # s; implicitfast is stable here with these servos
+    integrator: str = "implicitfast"
+    cone: str = "elliptic"
+    # impratio: measured body creep standing 20 s on 6/12: 10 -> 1.3 mm, 30 -> 0.45 mm,
+    # 50 -> 0.27 mm, 100 -> unstable (robot slides). 30 keeps a wide stability margin.
+    impratio: float = 30.0
+    solver_iterations: int = 50
+    ls_iterations: int = 20
+    # --- servo model ---------------------------------------------------
+    # Position loop gain: the servo reaches stall torque at this position
+    # error (hobby bus servos are proportional with a small dead band).
+    servo_saturation_error_deg: float = 5.0
+    # Reflected rotor inertia (gear ratio ~ 250-300), kg m^2.
+    armature: float = 0.005
+    # Gear-train Coulomb friction, N m.
+    frictionloss: float = 0.03
+    # Servos move linearly to a new target over the commanded move_time.
+    servo_interpolation: bool = True
+    # --- realism (on by default; SimHal(realism=False) turns them off) ---
+    quantise: bool = True            # commands to cfg.servos.resolution
+    # Bus latency = frame bytes * 10 bits / baud (8N1): 84 B at 115200 -> 7.3 ms.
+    bus_frame_bytes: int = 84
+    bus_latency: Optional[float] = None   # s; None: computed from the frame and baud rate
+    accel_noise: float = 0.02        # m/s^2 std (ICM-20948 ~230 ug/sqrt(Hz) at 50 Hz DLPF)
+    gyro_noise: float = 0.002        # rad/s std (~0.015 dps/sqrt(Hz) at 50 Hz)
+    gyro_bias: float = 0.005         # rad/s std of the constant per-run bias, per axis
+    mag_noise: float = 0.5           # uT std
+    imu_sample_hold: bool = True     # samples only at cfg.imu.rate_hz instants
+    # --- environment ---------------------------------------------------
+    magnetic_field_ut: tuple = (0.0, 20.0, -40.0)   # world frame, uT
+    battery_voltage: float = 7.8
+    temperature: float = 30.0
+    # --- ground truth --------------------------------------------------
+    fallen_tilt_deg: float = 50.0    # body z vs surface normal
+    fallen_drop: float = 0.05        # m below the local surface = fell off
+    settle_time: float = 0.5         # s of physics after placing the robot
+    contact_threshold: float = 0.05  # N of foot touch force = contact

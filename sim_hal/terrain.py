@@ -1,0 +1,316 @@
+r"""Named, parameterised roof scenes for the simulator.
+
+World frame: **x right, y forward, z up**. The robot starts at ``Terrain.start``
+= (x, y, yaw) facing +y (yaw 0) and walks towards the goal line
+``y = Terrain.goal_y``. Roofs rise along +y (the ascending walk of the paper's
+Test 1).
+
+Every scene is a *profile along y* made of planar segments (each one MuJoCo
+box, top face = walking surface, width along x), optionally plus bumps. The
+same segment list produces both the MuJoCo geometry and ``Terrain.height``,
+so the tests can check one against the other (ray casts) and against the
+specification.
+
+How the paper's words were turned into geometry (the paper gives no drawing;
+these are our choices, all parameters of ``make_terrain``):
+
+* ``pitch-N/12`` / ``pitch-<A>deg``: a single plane of slope N/12 (angle
+  atan(N/12)) or A degrees on a **3.0 m (along the slope, walking direction) x
+  2.0 m (across)** platform, mu = 0.8 (paper Test 1: "3.0 m x 2.0 m platform",
+  "ascending trials covering 3.0 m"). The low edge is the world origin line
+  (y = 0, z = 0); a floor lies ``eave`` m (default 1.0 m) below it, so walking
+  off an edge is a real fall. The robot starts on the roof plane, body parallel
+  to it, ``margin`` (0.45 m) up the slope from the low edge; the goal line is
+  ``margin`` below the top edge (2.1 m of travel along the slope: a body
+  0.465 m long cannot cover the full 3.0 m and stay on the platform).
+* ``ridge`` (paper: "30 deg angular transition"): a **convex** crease across
+  the walking direction where the surface direction changes by ``angle``
+  (30 deg) -- i.e. the two roof planes meet at a dihedral of 180 - 30 =
+  150 deg. Symmetric by default: the approach rises at ``angle/2`` (15 deg),
+  the exit descends at ``angle/2``; ``rise`` (default angle/2) sets the
+  approach slope and the exit slope is ``rise - angle``.
+* ``valley`` (paper: "135 deg"): a **concave** crease whose dihedral (the
+  angle between the two surfaces, measured through the air) is ``angle`` =
+  135 deg, i.e. the surface direction changes by 180 - 135 = 45 deg.
+  Symmetric by default: the approach descends at 22.5 deg into the valley
+  line, the exit rises at 22.5 deg. (Read as a *change* of 135 deg the scene
+  would be a near-vertical wall, which no roof has.) A thin horizontal filler
+  box closes the V gap the two box ends leave under the crease.
+* ``flashing`` (paper: "10 mm elevation change"): a **step up** of ``height``
+  (10 mm) with a vertical face across the walking direction, on a plane of
+  ``pitch`` (default 0: the flashing test is about the step, not the slope).
+* For the transitions the crease / step lies at y = ``approach`` (0.4 m)
+  after the start line and the goal line is ``exit`` (0.4 m) after it, so the
+  crossing time is measured between fixed start and goal lines (paper Test 2;
+  its crossing times of 5.7-8.6 s at ~0.1 m/s mean about 0.6-0.9 m). With the
+  legs reaching ~0.26 m fore and aft, the robot starts entirely on the
+  approach surface and ends entirely on the exit surface. There is
+  ``margin`` of platform before the start and after the goal.
+* ``rough``: a pitched roof (default 4/12) with ``count`` seeded random
+  rectangular bumps (shingle tabs, patches), ``min_height``..``max_height``
+  thick (5-20 mm) and ``min_size``..``max_size`` (40-150 mm) square, placed
+  between the start and goal lines but never under the starting stance. Bumps
+  are boxes parallel to the roof; ``height`` returns the top face of the
+  highest bump over a point (vertical walls; the face is offset by
+  thickness / cos(pitch) vertically).
+* ``flat``: an infinite floor at z = 0, start at the origin, goal 2.0 m ahead.
+
+Heights along y are horizontal coordinates (the start and goal lines are
+values of y), not distances along the slope.
+"""
+import math
+import re
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Optional, Tuple
+
+import numpy as np
+
+TERRAIN_NAMES = ("flat", "pitch-2/12", "pitch-4/12", "pitch-6/12", "pitch-20deg",
+                 "ridge", "valley", "flashing", "rough")
+
+DEFAULT_FRICTION = 0.8          # paper Test 1: mu = 0.8 roofing material
+ROOF_RGBA = (0.55, 0.35, 0.28, 1.0)
+BUMP_RGBA = (0.35, 0.33, 0.32, 1.0)
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A planar strip of surface z = z0 + tan(angle) (y - y0) for y0 <= y < y1."""
+
+    y0: float
+    y1: float
+    z0: float
+    angle: float             # rad, + rises along +y
+
+    def z(self, y: np.ndarray) -> np.ndarray:
+        return self.z0 + math.tan(self.angle) * (y - self.y0)
+
+
+@dataclass(frozen=True)
+class Box:
+    """A static box geom: centre, half sizes, rotation about world x (rad)."""
+
+    name: str
+    pos: Tuple[float, float, float]
+    half: Tuple[float, float, float]
+    angle_x: float
+    rgba: Tuple[float, float, float, float] = ROOF_RGBA
+
+
+@dataclass
+class Terrain:
+    """A scene: geometry for MuJoCo plus the analytic surface height."""
+
+    name: str
+    params: Dict[str, Any]
+    start: Tuple[float, float, float]        # x, y, yaw (rad)
+    goal_y: float
+    friction: float
+    x_range: Tuple[float, float]             # platform extent across (inf for flat)
+    segments: List[Segment]
+    floor_z: float
+    boxes: List[Box] = field(default_factory=list)
+    bumps: List[Tuple[Box, int, float]] = field(default_factory=list)  # (box, segment, top dz)
+    infinite_floor: bool = False
+
+    # ------------------------------------------------------------------ surface
+    @property
+    def y_range(self) -> Tuple[float, float]:
+        return (self.segments[0].y0, self.segments[-1].y1) if self.segments else \
+            (-math.inf, math.inf)
+
+    def _on_platform(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        y0, y1 = self.y_range
+        return (x >= self.x_range[0]) & (x <= self.x_range[1]) & (y >= y0) & (y <= y1)
+
+    def height(self, x: Any, y: Any) -> np.ndarray:
+        """Surface z (m) under world points (vectorised; floor outside the platform)."""
+        x = np.asarray(x, float)
+        y = np.asarray(y, float)
+        x, y = np.broadcast_arrays(x, y)
+        z = np.full(x.shape, self.floor_z, float)
+        if not self.segments:
+            return z
+        on = self._on_platform(x, y)
+        for k, s in enumerate(self.segments):
+            last = k == len(self.segments) - 1
+            m = on & (y >= s.y0) & ((y <= s.y1) if last else (y < s.y1))
+            z = np.where(m, s.z(y), z)
+        for box, k, dz in self.bumps:
+            s = self.segments[k]
+            ca, sa = math.cos(s.angle), math.sin(s.angle)
+            # bump footprint in roof coordinates (u along the slope from its centre)
+            top_y = box.pos[1] - sa * box.half[2]
+            u = (y - top_y) / ca
+            m = on & (np.abs(x - box.pos[0]) <= box.half[0]) & (np.abs(u) <= box.half[1])
+            z = np.where(m, np.maximum(z, s.z(y) + dz), z)
+        return z
+
+    def slope_angle(self, y: float) -> float:
+        """Pitch of the surface at horizontal y (rad, + rising along +y)."""
+        for s in self.segments:
+            if s.y0 <= y < s.y1:
+                return s.angle
+        return 0.0
+
+    def normal(self, x: float, y: float) -> np.ndarray:
+        a = self.slope_angle(y) if self._on_platform(np.asarray(x), np.asarray(y)) else 0.0
+        return np.array([0.0, -math.sin(a), math.cos(a)])
+
+    def describe(self) -> str:
+        return "%s %s" % (self.name, ", ".join("%s=%s" % kv for kv in sorted(self.params.items())))
+
+
+# ---------------------------------------------------------------------- builders
+
+def _segment_boxes(segments: List[Segment], x_range: Tuple[float, float],
+                   thickness: float) -> List[Box]:
+    boxes = []
+    xc, hx = 0.5 * (x_range[0] + x_range[1]), 0.5 * (x_range[1] - x_range[0])
+    for k, s in enumerate(segments):
+        ca, sa = math.cos(s.angle), math.sin(s.angle)
+        ym = 0.5 * (s.y0 + s.y1)
+        zm = float(s.z(np.array(ym)))
+        hl = 0.5 * (s.y1 - s.y0) / ca               # half length along the slope
+        n = (0.0, -sa, ca)                          # top-face normal
+        pos = (xc, ym - n[1] * thickness / 2, zm - n[2] * thickness / 2)
+        boxes.append(Box("roof%d" % k, pos, (hx, hl, thickness / 2), s.angle))
+    return boxes
+
+
+def _pitch(name: str, angle: float, length: float = 3.0, width: float = 2.0,
+           margin: float = 0.45, eave: float = 1.0, friction: float = DEFAULT_FRICTION,
+           thickness: float = 0.05) -> Terrain:
+    if not 0.0 <= angle < math.radians(60):
+        raise ValueError("terrain %s: pitch angle %.1f deg outside [0, 60)"
+                         % (name, math.degrees(angle)))
+    if not 0 < 2 * margin < length:
+        raise ValueError("terrain %s: margin %.2f m does not fit a %.2f m roof" % (name, margin, length))
+    ca = math.cos(angle)
+    seg = [Segment(0.0, length * ca, 0.0, angle)]
+    x_range = (-width / 2, width / 2)
+    return Terrain(name=name, params=dict(angle_deg=round(math.degrees(angle), 4), length=length,
+                                          width=width, margin=margin, eave=eave,
+                                          friction=friction),
+                   start=(0.0, margin * ca, 0.0), goal_y=(length - margin) * ca,
+                   friction=friction, x_range=x_range, segments=seg, floor_z=-eave,
+                   boxes=_segment_boxes(seg, x_range, thickness))
+
+
+def _crease(name: str, a0: float, a1: float, approach: float, exit: float, margin: float,
+            width: float, eave: float, friction: float, thickness: float,
+            step: float = 0.0, params: Optional[Dict[str, Any]] = None) -> Terrain:
+    """Two planes meeting at y = y_t (slopes a0 then a1), optional step of ``step`` at y_t."""
+    y_s = margin
+    y_t = y_s + approach
+    y_g = y_t + exit
+    y_end = y_g + margin
+    z_t = math.tan(a0) * (y_t - 0.0)
+    segs = [Segment(0.0, y_t, 0.0, a0), Segment(y_t, y_end, z_t + step, a1)]
+    x_range = (-width / 2, width / 2)
+    boxes = _segment_boxes(segs, x_range, thickness)
+    if a1 > a0:   # concave crease: fill the V gap under it
+        boxes.append(Box("crease_fill", (0.0, y_t, z_t - thickness / 2),
+                         (width / 2, 0.05, thickness / 2), 0.0))
+    return Terrain(name=name, params=params or {}, start=(0.0, y_s, 0.0), goal_y=y_g,
+                   friction=friction, x_range=x_range, segments=segs, floor_z=-eave,
+                   boxes=boxes)
+
+
+def _rough(name: str, pitch_deg: float, seed: int, count: int, min_height: float,
+           max_height: float, min_size: float, max_size: float, **kw: Any) -> Terrain:
+    if not 0 <= min_height <= max_height or not 0 < min_size <= max_size:
+        raise ValueError("terrain rough: need 0 <= min_height <= max_height and "
+                         "0 < min_size <= max_size")
+    t = _pitch(name, math.radians(pitch_deg), **kw)
+    t.params.update(pitch_deg=pitch_deg, seed=seed, count=count, min_height=min_height,
+                    max_height=max_height, min_size=min_size, max_size=max_size)
+    rng = np.random.default_rng(seed)
+    s = t.segments[0]
+    ca, sa = math.cos(s.angle), math.sin(s.angle)
+    u_start = t.start[1] / ca
+    u_goal = t.goal_y / ca
+    keep_out = 0.32                        # stance half-length + a bump: start is clean
+    for i in range(count):
+        h = float(rng.uniform(min_height, max_height))
+        sx = float(rng.uniform(min_size, max_size))
+        sy = float(rng.uniform(min_size, max_size))
+        x = float(rng.uniform(t.x_range[0] + 0.1, t.x_range[1] - 0.1))
+        u = float(rng.uniform(u_start + keep_out, u_goal))
+        # box parallel to the roof, bottom face on the roof plane
+        yc = u * ca
+        zc = s.z(np.array(yc))
+        pos = (x, yc - sa * h / 2, float(zc) + ca * h / 2)
+        box = Box("bump%d" % i, pos, (sx / 2, sy / 2, h / 2), s.angle, BUMP_RGBA)
+        t.bumps.append((box, 0, h / ca))
+    return t
+
+
+def _parse_pitch(name: str) -> Optional[float]:
+    m = re.fullmatch(r"pitch-(\d+(?:\.\d+)?)/12", name)
+    if m:
+        return math.atan(float(m.group(1)) / 12.0)
+    m = re.fullmatch(r"pitch-(\d+(?:\.\d+)?)deg", name)
+    if m:
+        return math.radians(float(m.group(1)))
+    return None
+
+
+def make_terrain(name: str, **params: Any) -> Terrain:
+    """Build a named scene; keyword parameters override the defaults (see module doc)."""
+    if not isinstance(name, str):
+        raise TypeError("terrain name must be a string, got %r" % (name,))
+    common = dict(width=2.0, eave=1.0, friction=DEFAULT_FRICTION, thickness=0.05)
+
+    def take(defaults: Dict[str, Any]) -> Dict[str, Any]:
+        allowed = dict(common, **defaults)
+        bad = sorted(set(params) - set(allowed))
+        if bad:
+            raise ValueError("terrain %s: unknown parameter(s) %s (allowed: %s)"
+                             % (name, ", ".join(bad), ", ".join(sorted(allowed))))
+        allowed.update(params)
+        return allowed
+
+    if name == "flat":
+        p = take(dict(goal=2.0))
+        return Terrain(name="flat", params=p, start=(0.0, 0.0, 0.0), goal_y=float(p["goal"]),
+                       friction=p["friction"], x_range=(-math.inf, math.inf), segments=[],
+                       floor_z=0.0, infinite_floor=True)
+    angle = _parse_pitch(name)
+    if angle is not None:
+        p = take(dict(length=3.0, margin=0.45))
+        return _pitch(name, angle, **p)
+    if name in ("ridge", "valley"):
+        p = take(dict(angle=30.0 if name == "ridge" else 135.0, rise=None, approach=0.4,
+                      exit=0.4, margin=0.45))
+        if name == "ridge":
+            change = math.radians(p["angle"])
+            if not 0 < change < math.radians(90):
+                raise ValueError("terrain ridge: angle (transition) must be in (0, 90) deg")
+        else:
+            if not 90 < p["angle"] < 180:
+                raise ValueError("terrain valley: angle (dihedral) must be in (90, 180) deg")
+            change = -math.radians(180.0 - p["angle"])
+        a0 = change / 2 if p["rise"] is None else math.radians(p["rise"])
+        if name == "valley" and p["rise"] is None:
+            a0 = change / 2        # descend into the valley
+        a1 = a0 - change
+        for a in (a0, a1):
+            if abs(a) >= math.radians(60):
+                raise ValueError("terrain %s: plane slope %.1f deg too steep" % (name, math.degrees(a)))
+        return _crease(name, a0, a1, p["approach"], p["exit"], p["margin"], p["width"],
+                       p["eave"], p["friction"], p["thickness"], params=p)
+    if name == "flashing":
+        p = take(dict(height=0.010, pitch=0.0, approach=0.4, exit=0.4, margin=0.45))
+        if not 0 < p["height"] < 0.1:
+            raise ValueError("terrain flashing: height must be in (0, 0.1) m")
+        a = math.radians(p["pitch"])
+        return _crease(name, a, a, p["approach"], p["exit"], p["margin"], p["width"],
+                       p["eave"], p["friction"], p["thickness"], step=p["height"], params=p)
+    if name == "rough":
+        p = take(dict(pitch_deg=math.degrees(math.atan(4 / 12)), seed=0, count=40,
+                      min_height=0.005, max_height=0.020, min_size=0.04, max_size=0.15,
+                      length=3.0, margin=0.45))
+        return _rough(name, **p)
+    raise ValueError("unknown terrain %r (known: %s, or pitch-N/12, pitch-<A>deg)"
+                     % (name, ", ".join(TERRAIN_NAMES)))
