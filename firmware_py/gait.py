@@ -1,0 +1,411 @@
+"""Periodic gaits driven by a commanded body twist (paper section 2.2.2, generalised).
+
+Frames and units: feet are in the *nominal* body frame {c} (+x right, +y
+forward, +z up), metres; the posture controller tilts the body afterwards
+(``kinematics.body_pose_feet``). Time in seconds.
+
+Phase
+    One cycle of ``period`` seconds; the cycle phase ``phase`` runs 0 -> 1. Leg
+    ``i`` has a swing-start offset ``offsets[i]``; its local phase
+    ``lam = (phase - offsets[i]) mod 1`` is in the *swing window* for
+    ``lam < 1 - duty`` and in the *stance window* otherwise. Each foot is either
+    in stance (on the ground) or in swing; ``stance_mask`` is exposed every tick
+    (the stability margin and the posture controller use it).
+
+Gaits (``kind``)
+    * ``tripod`` -- set A = (R1, L2, R3) = legs RF, LM, RR = (0, 4, 2) swings
+      at phase 0, set B = (LF, RM, LR) = (5, 1, 3) at phase 1/2. Starting from
+      six feet down this is the four-step sequence of Fig. 4: (a) all six
+      down, (b) set A swings forward, (c) set B swings while set A thrusts, (d)
+      set A swings again. At least three feet are down at every instant.
+    * ``wave`` -- one leg at a time, back to front on the right then the left
+      (RR, RM, RF, LR, LM, LF), duty >= 5/6: five feet down.
+    * ``ripple`` -- two legs at a time, never neighbours, contralateral legs
+      half a cycle apart, duty >= 2/3: four feet down.
+    * ``five_leg`` -- one leg is marked failed: it is raised and parked clear
+      of the ground (``park`` position, never lifted/lowered again), the other
+      five swing one at a time in wave order (duty >= 4/5: four feet down). The
+      body is shifted away from the failed leg (``five_leg_shift``: the
+      neutral footholds of the working legs move toward the failed corner in
+      the body frame) so that the CoG stays inside every 4-foot support polygon.
+    ``cfg.gait.duty_factor`` is a lower bound: each kind raises it to its
+    minimum above so swings never overlap in a way that breaks the kind's
+    feet-down guarantee.
+
+Stride from the body twist (eq. 16-19 generalised)
+    The command is a body twist (vx, vy, yaw_rate). A stance foot moves in the
+    body frame with ``v_foot(p) = -(v + w x p)`` (rigid ground); over the
+    stance duration ``T_st = duty * period`` the foot at neutral position ``n``
+    covers the stride vector ``s = (v + w x n) T_st``. Swing goes from wherever
+    the foot lifted (the end of its stance) to the touch-down point
+    ``n + s/2``, so a steady gait's stance runs from ``n + s/2`` to ``n - s/2``
+    (eq. 19: linear at body speed when yaw_rate = 0). The twist is limited so
+    that no foot's |s| exceeds ``max_stride`` (the whole twist is scaled, the
+    feet stay consistent), |v| <= max_speed, |w| <= max_yaw_rate, and it ramps
+    toward the command at ``accel`` (m/s^2) / ``yaw_accel`` (rad/s^2): smooth
+    start and stop.
+
+    Stance feet are integrated every tick as one rigid motion (all stance feet
+    move together, so nothing slips), with exact sub-tick timing of lift-off
+    and touch-down: a foot lifts off exactly where its stance ended and lands
+    exactly on the swing's end point.
+
+Start and stop
+    Walking starts with phase 0 (set A lifts first). A leg whose swing window
+    is already half-way through at start stays down for that window ("skip").
+    To stop, the command goes to zero; the twist ramps down, every foot that is
+    not at its neutral foothold swings there (touch-down at ``n``), feet that
+    already are stay down, and only when all feet are down within
+    ``stop_tolerance`` of their neutral footholds does the gait report
+    ``active = False`` (standing).
+"""
+import math
+from dataclasses import dataclass
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
+
+from . import bezier
+
+KINDS = ("tripod", "wave", "ripple", "five_leg")
+SET_A = (0, 4, 2)   # R1, L2, R3 = RF, LM, RR
+SET_B = (5, 1, 3)   # L1, R2, L3 = LF, RM, LR
+WAVE_ORDER = (2, 1, 0, 3, 4, 5)   # RR, RM, RF, LR, LM, LF
+MIN_DUTY = {"tripod": 0.5, "wave": 5.0 / 6.0, "ripple": 2.0 / 3.0, "five_leg": 0.8}
+_EPS = 1e-9
+
+
+def gait_offsets(kind: str, failed_leg: int = -1) -> Tuple[float, ...]:
+    """Swing-start phase of each leg (6,) for a gait kind."""
+    if kind == "tripod":
+        off = [0.0] * 6
+        for i in SET_B:
+            off[i] = 0.5
+        return tuple(off)
+    if kind == "wave":
+        off = [0.0] * 6
+        for k, i in enumerate(WAVE_ORDER):
+            off[i] = k / 6.0
+        return tuple(off)
+    if kind == "ripple":
+        # RR 0, RM 1/3, RF 2/3 on the right; the left side half a cycle later.
+        return (2.0 / 3.0, 1.0 / 3.0, 0.0, 0.5, 5.0 / 6.0, 1.0 / 6.0)
+    if kind == "five_leg":
+        if not 0 <= failed_leg < 6:
+            raise ValueError("five_leg gait needs a failed leg index 0..5, got %r" % (failed_leg,))
+        off = [0.0] * 6
+        order = [i for i in WAVE_ORDER if i != failed_leg]
+        for k, i in enumerate(order):
+            off[i] = k / 5.0
+        return tuple(off)
+    raise ValueError("unknown gait kind %r (expected one of %s)" % (kind, ", ".join(KINDS)))
+
+
+@dataclass(frozen=True)
+class GaitParams:
+    kind: str
+    swing: str                # bezier | semicircle
+    control: str              # Bezier horizontal control points: matched | paper
+    period: float             # s
+    duty: float
+    offsets: Tuple[float, ...]
+    height: float             # m, true maximum swing clearance
+    max_stride: float         # m
+    max_speed: float          # m/s
+    max_yaw_rate: float       # rad/s
+    accel: float              # m/s^2
+    yaw_accel: float          # rad/s^2
+    neutral: np.ndarray       # (6, 3) neutral footholds (nominal body frame)
+    failed_leg: int = -1      # -1: none
+    park: Optional[np.ndarray] = None   # (3,) parked foot of the failed leg
+    stop_tolerance: float = 0.002       # m
+    max_dt: float = 0.05      # s, a longer gap (overrun) is clamped
+
+    @property
+    def swing_fraction(self) -> float:
+        return 1.0 - self.duty
+
+    @property
+    def t_stance(self) -> float:
+        return self.duty * self.period
+
+    @property
+    def t_swing(self) -> float:
+        return (1.0 - self.duty) * self.period
+
+    @classmethod
+    def from_config(cls, cfg, kind: Optional[str] = None, failed_leg: Optional[int] = None,
+                    neutral: Optional[np.ndarray] = None, swing: Optional[str] = None
+                    ) -> "GaitParams":
+        from . import kinematics
+        g = cfg.gait
+        if failed_leg is None:
+            failed_leg = int(getattr(g, "failed_leg", -1))
+        if kind is None:
+            kind = "five_leg" if failed_leg >= 0 else g.type
+        if kind not in KINDS:
+            raise ValueError("unknown gait kind %r (expected one of %s)" % (kind, ", ".join(KINDS)))
+        if kind != "five_leg":
+            failed_leg = -1
+        duty = max(float(g.duty_factor), MIN_DUTY[kind])
+        nominal = kinematics.standing_feet(cfg) if neutral is None else np.array(neutral, float)
+        nominal = np.array(nominal, float)
+        park = None
+        if kind == "five_leg":
+            nominal, park = five_leg_footholds(cfg, nominal, failed_leg)
+        yaw_accel = getattr(g, "yaw_accel", None)
+        if yaw_accel is None:
+            yaw_accel = g.accel / g.max_speed * g.max_yaw_rate
+        return cls(kind=kind, swing=swing or g.swing, control=getattr(g, "bezier_control", "matched"),
+                   period=float(g.period), duty=duty, offsets=gait_offsets(kind, failed_leg),
+                   height=float(g.swing_height), max_stride=float(g.max_stride),
+                   max_speed=float(g.max_speed), max_yaw_rate=float(g.max_yaw_rate),
+                   accel=float(g.accel), yaw_accel=float(yaw_accel), neutral=nominal,
+                   failed_leg=failed_leg, park=park)
+
+
+def five_leg_footholds(cfg, neutral: np.ndarray, failed_leg: int,
+                       shift: Optional[float] = None) -> Tuple[np.ndarray, np.ndarray]:
+    """Neutral footholds for the five working legs and the parked foot of the failed one.
+
+    The working feet move ``shift`` metres toward the failed leg's hip in the
+    body frame (= the body and its CoG move away from the failed corner); the
+    failed foot is pulled in toward its hip and lifted ``park_lift`` above the
+    ground (``cfg.gait.five_leg_shift`` / ``five_leg_park_lift``).
+    """
+    g = cfg.gait
+    if shift is None:
+        shift = float(getattr(g, "five_leg_shift", 0.035))
+    lift = float(getattr(g, "five_leg_park_lift", 0.06))
+    hip = np.array(cfg.geometry.legs[failed_leg].hip, float)
+    d = hip[:2] / max(float(np.hypot(hip[0], hip[1])), 1e-9)
+    out = np.array(neutral, float)
+    out[:, 0] += shift * d[0]
+    out[:, 1] += shift * d[1]
+    n = np.array(neutral[failed_leg], float)
+    park = n.copy()
+    park[:2] = hip[:2] + 0.6 * (n[:2] - hip[:2])
+    park[2] = n[2] + lift
+    out[failed_leg] = park
+    return out, park
+
+
+class GaitState:
+    """Mutable gait state (one per controller; updated in place every tick)."""
+
+    __slots__ = ("phase", "active", "feet", "swing", "skip", "p0", "vx", "vy", "wz")
+
+    def __init__(self, feet: np.ndarray):
+        self.phase = 0.0
+        self.active = False
+        self.feet = np.array(feet, float)        # (6, 3) current foot positions
+        self.swing = np.zeros(6, bool)           # foot in the air
+        self.skip = np.zeros(6, bool)            # in the swing window but staying down
+        self.p0 = self.feet.copy()               # lift-off points
+        self.vx = self.vy = self.wz = 0.0        # current (ramped) twist
+
+    def copy(self) -> "GaitState":
+        c = GaitState(self.feet)
+        c.phase, c.active = self.phase, self.active
+        c.swing, c.skip, c.p0 = self.swing.copy(), self.skip.copy(), self.p0.copy()
+        c.vx, c.vy, c.wz = self.vx, self.vy, self.wz
+        return c
+
+
+def init_gait(gp: GaitParams, feet: Optional[np.ndarray] = None) -> GaitState:
+    gs = GaitState(gp.neutral if feet is None else feet)
+    if gp.failed_leg >= 0:
+        gs.feet[gp.failed_leg] = gp.park
+    return gs
+
+
+def stance_mask(gp: GaitParams, gs: GaitState) -> np.ndarray:
+    m = ~gs.swing
+    if gp.failed_leg >= 0:
+        m[gp.failed_leg] = False
+    return m
+
+
+def limit_twist(gp: GaitParams, vx: float, vy: float, wz: float) -> Tuple[float, float, float]:
+    """Clamp a commanded twist to the speed, yaw-rate and stride limits."""
+    if not (math.isfinite(vx) and math.isfinite(vy) and math.isfinite(wz)):
+        raise ValueError("commanded twist must be finite, got (%r, %r, %r)" % (vx, vy, wz))
+    sp = math.hypot(vx, vy)
+    if sp > gp.max_speed:
+        k = gp.max_speed / sp
+        vx, vy = vx * k, vy * k
+    wz = max(-gp.max_yaw_rate, min(gp.max_yaw_rate, wz))
+    n = gp.neutral
+    t = gp.t_stance
+    worst = 0.0
+    for i in range(6):
+        if i == gp.failed_leg:
+            continue
+        sx = (vx - wz * n[i, 1]) * t
+        sy = (vy + wz * n[i, 0]) * t
+        worst = max(worst, math.hypot(sx, sy))
+    if worst > gp.max_stride:
+        k = gp.max_stride / worst
+        vx, vy, wz = vx * k, vy * k, wz * k
+    return vx, vy, wz
+
+
+def _ramp(cur: float, target: float, step: float) -> float:
+    d = target - cur
+    if d > step:
+        return cur + step
+    if d < -step:
+        return cur - step
+    return target
+
+
+def step(gp: GaitParams, gs: GaitState, vx_cmd: float, vy_cmd: float, wz_cmd: float,
+         dt: float) -> Tuple[np.ndarray, np.ndarray]:
+    """Advance the gait by ``dt``; returns (feet (6, 3) nominal body frame, stance mask (6,)).
+
+    ``gs`` is updated in place (the returned feet array is ``gs.feet``: copy it
+    if you keep it across ticks).
+    """
+    dt = min(max(float(dt), 0.0), gp.max_dt)
+    tvx, tvy, twz = limit_twist(gp, vx_cmd, vy_cmd, wz_cmd)
+    # Smooth start/stop: the linear velocity ramps along the error vector.
+    ex, ey = tvx - gs.vx, tvy - gs.vy
+    e = math.hypot(ex, ey)
+    a = gp.accel * dt
+    if e > a:
+        gs.vx += ex * a / e
+        gs.vy += ey * a / e
+    else:
+        gs.vx, gs.vy = tvx, tvy
+    gs.wz = _ramp(gs.wz, twz, gp.yaw_accel * dt)
+    vx, vy, wz = gs.vx, gs.vy, gs.wz
+    moving = abs(vx) > _EPS or abs(vy) > _EPS or abs(wz) > _EPS
+    target_zero = tvx == 0.0 and tvy == 0.0 and twz == 0.0
+    sw = gp.swing_fraction
+    off = gp.offsets
+    failed = gp.failed_leg
+    feet = gs.feet
+
+    if not gs.active:
+        if not moving:
+            return feet, stance_mask(gp, gs)
+        gs.active = True
+        gs.phase = 0.0
+        for i in range(6):
+            if i == failed:
+                continue
+            lam = (-off[i]) % 1.0
+            if lam < _EPS or lam > 1.0 - _EPS:
+                gs.swing[i] = True
+                gs.p0[i] = feet[i]
+            elif lam < sw:
+                gs.skip[i] = True
+
+    dlam = dt / gp.period
+    t_st = gp.t_stance
+    n = gp.neutral
+    tau = np.zeros(6)
+    lifting = []
+    phase = gs.phase
+    for i in range(6):
+        if i == failed:
+            continue
+        lam = (phase - off[i]) % 1.0
+        if lam > 1.0 - _EPS:
+            lam = 0.0
+        if lam < sw:                                   # swing window
+            if lam + dlam >= sw - _EPS:                # window ends this tick
+                f = (sw - lam) / dlam if dlam > 0 else 1.0
+                if gs.swing[i]:                        # touch-down exactly on P3
+                    feet[i, 0] = n[i, 0] + 0.5 * (vx - wz * n[i, 1]) * t_st
+                    feet[i, 1] = n[i, 1] + 0.5 * (vy + wz * n[i, 0]) * t_st
+                    feet[i, 2] = n[i, 2]
+                    gs.swing[i] = False
+                    tau[i] = (1.0 - f) * dt
+                else:
+                    gs.skip[i] = False
+                    tau[i] = dt
+            elif not gs.swing[i]:
+                tau[i] = dt
+        else:                                          # stance window
+            if lam + dlam >= 1.0 - _EPS:               # stance ends this tick
+                f = (1.0 - lam) / dlam if dlam > 0 else 1.0
+                near = (abs(feet[i, 0] - n[i, 0]) < gp.stop_tolerance
+                        and abs(feet[i, 1] - n[i, 1]) < gp.stop_tolerance)
+                if target_zero and not moving and near:
+                    gs.skip[i] = True                  # stopping: already home, stay down
+                    tau[i] = dt
+                else:
+                    tau[i] = f * dt
+                    lifting.append(i)
+            else:
+                tau[i] = dt
+    phase = (phase + dlam) % 1.0
+    if phase > 1.0 - _EPS:
+        phase = 0.0
+    gs.phase = phase
+
+    # Rigid stance motion of the feet (body frame): p' = Rz(-w tau) (p - v tau).
+    if moving:
+        st = tau > 0.0
+        if st.any():
+            tt = tau[st]
+            x = feet[st, 0] - vx * tt
+            y = feet[st, 1] - vy * tt
+            if wz != 0.0:
+                c = np.cos(wz * tt)
+                s = np.sin(wz * tt)
+                feet[st, 0] = c * x + s * y
+                feet[st, 1] = c * y - s * x
+            else:
+                feet[st, 0] = x
+                feet[st, 1] = y
+    for i in lifting:
+        gs.swing[i] = True
+        gs.p0[i] = feet[i]
+
+    if gs.swing.any():
+        idx = np.flatnonzero(gs.swing)
+        lam = (gs.phase - np.asarray(off)[idx]) % 1.0
+        lam[lam > 1.0 - _EPS] = 0.0
+        u = np.clip(lam / sw, 0.0, 1.0)
+        p0 = gs.p0[idx]
+        nn = n[idx]
+        p3 = nn.copy()
+        p3[:, 0] += 0.5 * (vx - wz * nn[:, 1]) * t_st
+        p3[:, 1] += 0.5 * (vy + wz * nn[:, 0]) * t_st
+        if gp.swing == "semicircle":
+            feet[idx] = bezier.swing_semicircle(p0, p3, gp.height, u)
+        else:
+            v0 = np.empty_like(p0)
+            v0[:, 0] = -(vx - wz * p0[:, 1])
+            v0[:, 1] = -(vy + wz * p0[:, 0])
+            v0[:, 2] = 0.0
+            v3 = np.empty_like(p3)
+            v3[:, 0] = -(vx - wz * p3[:, 1])
+            v3[:, 1] = -(vy + wz * p3[:, 0])
+            v3[:, 2] = 0.0
+            feet[idx] = bezier.swing_bezier(p0, p3, gp.height, u, gp.t_swing, v0, v3, gp.control)
+
+    if target_zero and not moving and not gs.swing.any():
+        d = feet[:, :2] - n[:, :2]
+        if failed >= 0:
+            d[failed] = 0.0
+        if np.all(np.abs(d) < gp.stop_tolerance):
+            gs.active = False
+            gs.skip[:] = False
+    return feet, stance_mask(gp, gs)
+
+
+def touchdown_points(gp: GaitParams, vx: float, vy: float, wz: float) -> np.ndarray:
+    """(6, 3) touch-down points n + s/2 of a steady gait with this twist."""
+    n = gp.neutral
+    p = n.copy()
+    p[:, 0] += 0.5 * (vx - wz * n[:, 1]) * gp.t_stance
+    p[:, 1] += 0.5 * (vy + wz * n[:, 0]) * gp.t_stance
+    return p
+
+
+def stance_velocity(vx: float, vy: float, wz: float, p: Sequence[float]) -> np.ndarray:
+    """Velocity (3,) of a stance foot at ``p`` in the body frame: -(v + w x p)."""
+    return np.array([-(vx - wz * p[1]), -(vy + wz * p[0]), 0.0])
