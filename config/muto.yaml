@@ -95,17 +95,31 @@ mass:
 
 loop:
   rate_hz: 100
+  # State machine (firmware_py/controller.py).
+  stand_joint_speed_dps: 60   # joint speed limit while standing up / sitting down
+  sit_ride_height_mm: 30      # body height when sat (the body box rests on the ground)
+  crouch_drop_mm: 20          # body lowered by a supervisor "crouch"
+  calibration_timeout_s: 10   # arming gives up if the IMU does not calibrate/converge
+  command_ttl_s: 0.5          # a walk command without its own ttl expires after this
 
 gait:
   type: tripod            # tripod | wave | ripple
   swing: bezier           # bezier | semicircle (the paper's baseline)
   period_s: 0.8           # one full cycle (both tripods swing once)
   duty_factor: 0.5        # fraction of the cycle a foot is in stance (tripod: 0.5)
-  swing_height_mm: 30     # h: the true maximum of the swing curve
+  swing_height_mm: 15     # h: the true maximum of the swing curve. 15, not 30: with the
+                          # vendor femur limit (-45 deg) a foot at its standing radius can
+                          # rise only ~19 mm; 18+ mm swings hit the limit (gait.py tests)
   max_stride_mm: 60       # s is limited to this
   max_speed_mps: 0.12
   max_yaw_rate_dps: 30
   accel_mps2: 0.1         # commanded-velocity ramp (smooth start and stop)
+  bezier_control: matched # matched: horizontal foot velocity continuous at lift-off and
+                          # touch-down | paper: eq. 16-17 points (s/4, 3s/4)
+  yaw_accel_dps2: 60      # yaw-rate ramp
+  failed_leg: -1          # leg index marked failed (-1: none): five-leg gait, leg parked
+  five_leg_shift_mm: 35   # five-leg gait: body shifted away from the failed leg
+  five_leg_park_lift_mm: 60   # five-leg gait: failed foot parked this far above ground
 
 posture:
   controller: fuzzy       # fuzzy | baseline (fixed-gain PD) | off
@@ -152,6 +166,19 @@ attitude:
   converge_time_s: 0.5    # ... for this long (arming condition)
   use_mag: false          # magnetometer corrects yaw only (never tilt)
   mag_kp: 0.5             # 1/s
+
+# Safety supervisor (firmware_py/supervisor.py): thresholds for hold / crouch /
+# sit / disarm decisions. Tilt = the larger of |pitch| and |roll| of the body.
+supervisor:
+  tilt_crouch_deg: 30     # hold and crouch above this (clears when back below)
+  tilt_sit_deg: 40        # sit down and latch above this
+  margin_min_mm: 0        # stability margin below this ...
+  margin_ticks: 5         # ... for this many ticks in a row: hold (latched)
+  ik_fault_ticks: 5       # IK unreachable / at a joint limit this many ticks: hold (latched)
+  imu_fault_ticks: 5      # consecutive IMU read failures: sit (latched)
+  bus_fault_ticks: 3      # consecutive servo-bus write failures: disarm (latched)
+  battery_low_v: 6.6      # 2S pack: sit (latched) below this ...
+  battery_ticks: 100      # ... for this many ticks in a row
 
 # Hardware drivers (the simulator ignores this section).
 hardware:

@@ -97,7 +97,14 @@ SCHEMA = Map({
         "body_size_mm": Seq(Num(gt=0, hi=2000), length=3),
         "cog_offset_mm": Seq(Num(lo=-500, hi=500), length=3),
     }),
-    "loop": Map({"rate_hz": Num(gt=0, hi=1000)}),
+    "loop": Map({"rate_hz": Num(gt=0, hi=1000)}, optional={
+        # state machine (firmware_py/controller.py)
+        "stand_joint_speed_dps": (Num(gt=0, hi=1000), 60.0),
+        "sit_ride_height_mm": (Num(gt=0, hi=500), 30.0),
+        "crouch_drop_mm": (Num(lo=0, hi=200), 20.0),
+        "calibration_timeout_s": (Num(gt=0, hi=600), 10.0),
+        "command_ttl_s": (Num(gt=0, hi=60), 0.5),
+    }),
     "gait": Map({
         "type": Str(("tripod", "wave", "ripple")),
         "swing": Str(("bezier", "semicircle")),
@@ -108,6 +115,13 @@ SCHEMA = Map({
         "max_speed_mps": Num(gt=0, hi=2),
         "max_yaw_rate_dps": Num(gt=0, hi=360),
         "accel_mps2": Num(gt=0, hi=10),
+    }, optional={
+        # firmware_py/gait.py, bezier.py
+        "bezier_control": (Str(("matched", "paper")), "matched"),
+        "yaw_accel_dps2": (Num(gt=0, hi=3600), 60.0),
+        "failed_leg": (Int(lo=-1, hi=5), -1),
+        "five_leg_shift_mm": (Num(lo=0, hi=200), 35.0),
+        "five_leg_park_lift_mm": (Num(lo=0, hi=200), 60.0),
     }),
     "posture": Map({
         "controller": Str(("fuzzy", "baseline", "off")),
@@ -137,6 +151,18 @@ SCHEMA = Map({
         "converge_time_s": (Num(lo=0, hi=60), 0.5),
         "use_mag": (Bool(), False),
         "mag_kp": (Num(lo=0, hi=100), 0.5),
+    }),
+    "supervisor": Map({}, optional={
+        # firmware_py/supervisor.py
+        "tilt_crouch_deg": (Num(gt=0, hi=90), 30.0),
+        "tilt_sit_deg": (Num(gt=0, hi=90), 40.0),
+        "margin_min_mm": (Num(lo=-100, hi=200), 0.0),
+        "margin_ticks": (Int(lo=1, hi=100000), 5),
+        "ik_fault_ticks": (Int(lo=1, hi=100000), 5),
+        "imu_fault_ticks": (Int(lo=1, hi=100000), 5),
+        "bus_fault_ticks": (Int(lo=1, hi=100000), 3),
+        "battery_low_v": (Num(lo=0, hi=100), 6.6),
+        "battery_ticks": (Int(lo=1, hi=100000), 100),
     }),
     "hardware": Map({
         "board": Map({
@@ -246,6 +272,35 @@ class GaitConfig:
     max_speed: float          # m/s
     max_yaw_rate: float       # rad/s
     accel: float              # m/s^2
+    bezier_control: str = "matched"   # matched | paper (see bezier.py)
+    yaw_accel: float = math.radians(60.0)   # rad/s^2
+    failed_leg: int = -1              # leg marked failed (-1 none): five-leg gait
+    five_leg_shift: float = 0.035     # m, body shift away from the failed leg
+    five_leg_park_lift: float = 0.06  # m, parked failed foot above the ground
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """State machine settings (firmware_py/controller.py); SI units."""
+    stand_joint_speed: float = math.radians(60.0)   # rad/s, stand-up / sit-down ramps
+    sit_ride_height: float = 0.030    # m, body height when sat
+    crouch_drop: float = 0.020        # m, body lowered by a crouch decision
+    calibration_timeout: float = 10.0  # s
+    command_ttl: float = 0.5          # s, default lifetime of a command
+
+
+@dataclass(frozen=True)
+class SupervisorConfig:
+    """Fault thresholds (firmware_py/supervisor.py); SI units."""
+    tilt_crouch: float = math.radians(30.0)   # rad
+    tilt_sit: float = math.radians(40.0)      # rad
+    margin_min: float = 0.0           # m
+    margin_ticks: int = 5
+    ik_fault_ticks: int = 5
+    imu_fault_ticks: int = 5
+    bus_fault_ticks: int = 3
+    battery_low: float = 6.6          # V
+    battery_ticks: int = 100
 
 
 @dataclass(frozen=True)
@@ -322,6 +377,8 @@ class RobotConfig:
     attitude: AttitudeConfig
     board: BoardConfig
     imu_hardware: ImuHardwareConfig
+    loop: LoopConfig = LoopConfig()
+    supervisor: SupervisorConfig = SupervisorConfig()
 
     @property
     def dt(self) -> float:
@@ -412,6 +469,8 @@ def _build(d: Dict[str, Any], source: str) -> RobotConfig:
     p = d["posture"]
     b = d["hardware"]["board"]
     ih = d["hardware"]["imu"]
+    lp = d["loop"]
+    sv = d["supervisor"]
     return RobotConfig(
         name=d["name"], source=source, geometry=geometry,
         joint_limits=_ro([[v * deg for v in d["joint_limits_deg"][j]] for j in JOINTS]),
@@ -426,7 +485,10 @@ def _build(d: Dict[str, Any], source: str) -> RobotConfig:
         gait=GaitConfig(type=ga["type"], swing=ga["swing"], period=ga["period_s"],
                         duty_factor=ga["duty_factor"], swing_height=ga["swing_height_mm"] * mm,
                         max_stride=ga["max_stride_mm"] * mm, max_speed=ga["max_speed_mps"],
-                        max_yaw_rate=ga["max_yaw_rate_dps"] * deg, accel=ga["accel_mps2"]),
+                        max_yaw_rate=ga["max_yaw_rate_dps"] * deg, accel=ga["accel_mps2"],
+                        bezier_control=ga["bezier_control"], yaw_accel=ga["yaw_accel_dps2"] * deg,
+                        failed_leg=ga["failed_leg"], five_leg_shift=ga["five_leg_shift_mm"] * mm,
+                        five_leg_park_lift=ga["five_leg_park_lift_mm"] * mm),
         posture=PostureConfig(
             controller=p["controller"],
             levels={k: tuple(float(x) for x in v) for k, v in p["levels"].items()},
@@ -454,6 +516,16 @@ def _build(d: Dict[str, Any], source: str) -> RobotConfig:
         imu_hardware=ImuHardwareConfig(chip=ih["chip"], i2c_bus=ih["i2c_bus"],
                                        address=ih["address"], retries=ih["retries"],
                                        dlpf_hz=ih["dlpf_hz"]),
+        loop=LoopConfig(
+            stand_joint_speed=lp["stand_joint_speed_dps"] * deg,
+            sit_ride_height=lp["sit_ride_height_mm"] * mm, crouch_drop=lp["crouch_drop_mm"] * mm,
+            calibration_timeout=lp["calibration_timeout_s"], command_ttl=lp["command_ttl_s"]),
+        supervisor=SupervisorConfig(
+            tilt_crouch=sv["tilt_crouch_deg"] * deg, tilt_sit=sv["tilt_sit_deg"] * deg,
+            margin_min=sv["margin_min_mm"] * mm, margin_ticks=sv["margin_ticks"],
+            ik_fault_ticks=sv["ik_fault_ticks"], imu_fault_ticks=sv["imu_fault_ticks"],
+            bus_fault_ticks=sv["bus_fault_ticks"], battery_low=sv["battery_low_v"],
+            battery_ticks=sv["battery_ticks"]),
     )
 
 
