@@ -236,16 +236,47 @@ class StreamDecoder:
                 self._skip()
                 continue
             if len(buf) < length:
-                return out
-            raw = bytes(buf[:length])
-            ins, addr, data = raw[3], raw[4], raw[5:-3]
-            if (raw[-2:] != TRAILER or raw[-3] != checksum(length, ins, addr, data)
-                    or (self.accept_ins is not None and ins not in self.accept_ins)):
+                # Incomplete candidate. If a complete valid frame starts later in the
+                # buffer, the candidate was a false header (garbage, a truncated frame):
+                # drop it now instead of stalling the real frame until LEN bytes arrive.
+                later = self._later_valid_frame()
+                if later < 0:
+                    return out
+                self.bad_frames += 1
+                self.dropped_bytes += later
+                del buf[:later]
+                continue
+            if not self._valid_at(0):
                 self._skip()
                 continue
+            raw = bytes(buf[:length])
             del buf[:length]
             self.frames += 1
-            out.append(Frame(ins, addr, bytes(data)))
+            out.append(Frame(raw[3], raw[4], raw[5:-3]))
+
+    def _valid_at(self, p: int) -> bool:
+        buf = self._buf
+        if len(buf) < p + 3 or buf[p:p + 2] != HEADER:
+            return False
+        length = buf[p + 2]
+        if length < OVERHEAD or len(buf) < p + length:
+            return False
+        end = p + length
+        ins, addr = buf[p + 3], buf[p + 4]
+        if buf[end - 2:end] != TRAILER:
+            return False
+        if buf[end - 3] != checksum(length, ins, addr, buf[p + 5:end - 3]):
+            return False
+        return self.accept_ins is None or ins in self.accept_ins
+
+    def _later_valid_frame(self) -> int:
+        p = 0
+        while True:
+            p = self._buf.find(HEADER, p + 1)
+            if p < 0:
+                return -1
+            if self._valid_at(p):
+                return p
 
     def _skip(self) -> None:
         self.bad_frames += 1
