@@ -1,0 +1,386 @@
+"""The controller tick: ``step(state, sample, command, dt) -> (state, targets, record)``.
+
+One tick = attitude update (Mahony) + supervisor + state machine + gait +
+stability margin + posture (fuzzy PD) + body-pose IK for the 18 joints. No
+I/O: ``loop.py`` reads the HAL into a ``Sample`` and writes the targets; replay
+and tests call ``step`` directly. Deterministic: the same states, samples,
+commands and dts give the same outputs.
+
+For speed (no per-tick object churn) ``step`` updates ``state`` in place and
+returns it; take ``state.copy()`` first if you need the state before the tick.
+
+State machine (``state.mode``)::
+
+    disarmed --arm--> calibrating --calibrated & converged--> standing_up
+        ^                 | (timeout: fault "calibration")        | ramp done
+        |                 v                                       v
+        +---------- sitting <----sit / supervisor SIT----- ready <--> walking
+        ^                                                  (twist != 0 / == 0 and stopped)
+        +---- disarm command / supervisor DISARM (from any state: torque off at once)
+
+* calibrating: the robot must stand still; ``attitude.start_gyro_calibration``
+  runs; arming requires ``calibrated and converged``.
+* standing_up: a joint-space ramp from the joint positions read back from the
+  bus (``sample.joints``), or else from the last commanded pose, to the
+  standing pose; smoothstep profile whose peak joint speed is
+  ``cfg.loop.stand_joint_speed`` -- never a jump.
+* ready: six feet on the neutral footholds, posture control active.
+* walking: the gait runs with the (ramped) command twist; a zero / expired
+  command or a supervisor HOLD ramps down, the feet return to the neutral
+  footholds, and only then is the state ``ready`` again.
+* sitting: stop walking, relax the posture compensation, ramp the joints to
+  the sitting pose (standing footprint, body at ``cfg.loop.sit_ride_height``),
+  then disarm (torque off).
+* A leg marked failed (``Command(mode="fail_leg")`` or ``cfg.gait.failed_leg``)
+  switches to the five-leg gait once the robot is ``ready``: the body first
+  shifts away from the failed leg with all six feet down, then the failed foot
+  is lifted to its parked position (``five_leg_transition``), then ``ready``.
+
+Targets: (6, 3) model joint angles, rad, always finite and inside the joint
+limits. ``record["torque"]`` says whether the servos should be powered
+(False in disarmed / calibrating).
+"""
+import math
+from typing import Any, Dict, NamedTuple, Optional, Tuple
+
+import numpy as np
+
+from . import attitude, gait, kinematics, posture, stability, supervisor
+from .commands import Command
+
+DISARMED, CALIBRATING, STANDING_UP, READY, WALKING, SITTING, FIVE_LEG_TRANSITION = (
+    "disarmed", "calibrating", "standing_up", "ready", "walking", "sitting",
+    "five_leg_transition")
+MODES = (DISARMED, CALIBRATING, STANDING_UP, READY, WALKING, SITTING, FIVE_LEG_TRANSITION)
+ON_FEET = (READY, WALKING, FIVE_LEG_TRANSITION)
+CROUCH_RATE = 0.02      # m/s, body lowering / raising speed for a crouch
+SHIFT_TIME = 1.0        # s, five-leg transition: body shift, then leg lift (each)
+
+
+class Sample(NamedTuple):
+    """What the loop read from the HAL this tick."""
+    t: float                                   # HAL clock time, s
+    imu: Any = None                            # hal.ImuSample, or None (read failed)
+    bus_ok: bool = True                        # the previous servo write succeeded
+    joints: Optional[np.ndarray] = None        # (6, 3) read-back joint angles, or None
+    voltage: Optional[float] = None            # V, or None
+
+
+class ControllerParams:
+    """Everything derived once from the config (shared, read-only)."""
+
+    def __init__(self, cfg, controller: Optional[str] = None, swing: Optional[str] = None,
+                 gait_kind: Optional[str] = None):
+        self.cfg = cfg
+        self.ap = attitude.AttitudeParams.from_config(cfg)
+        self.pp = posture.PostureParams.from_config(cfg, controller=controller)
+        self.sp = supervisor.SupervisorParams.from_config(cfg)
+        self.swing = swing
+        self.gait_kind = gait_kind
+        self.q_stand = kinematics.standing_joint_angles(cfg)
+        self.feet_stand = kinematics.standing_feet(cfg)
+        feet_sit = self.feet_stand.copy()
+        feet_sit[:, 2] = -cfg.loop.sit_ride_height
+        self.q_sit = kinematics.legs_ik(cfg, feet_sit).angles
+        self.cog = tuple(float(v) for v in cfg.mass.cog_offset)
+        self.stand_speed = cfg.loop.stand_joint_speed
+        self.cal_timeout = cfg.loop.calibration_timeout
+        self.ttl = cfg.loop.command_ttl
+        self.crouch_drop = cfg.loop.crouch_drop
+        self.gp = self.gait_params(cfg.gait.failed_leg)
+
+    def gait_params(self, failed_leg: int) -> gait.GaitParams:
+        kind = "five_leg" if failed_leg >= 0 else self.gait_kind
+        return gait.GaitParams.from_config(self.cfg, kind=kind, failed_leg=failed_leg,
+                                           neutral=self.feet_stand, swing=self.swing)
+
+
+class ControllerState:
+    """Mutable controller state (see module docstring)."""
+
+    __slots__ = ("params", "mode", "t", "att", "post", "gp", "gs", "sup", "decision", "q_cmd",
+                 "ramp_q0", "ramp_q1", "ramp_T", "ramp_t", "crouch", "comp_rx", "comp_ry",
+                 "pivot", "margin", "ik_ok", "last_cmd", "cal_t", "trans_from", "trans_to",
+                 "trans_stage", "trans_t", "ticks", "stance")
+
+    def __init__(self, params: ControllerParams, q_initial: Optional[np.ndarray] = None):
+        p = params
+        self.params = p
+        self.mode = DISARMED
+        self.t = 0.0
+        self.att = attitude.init_attitude(p.ap)
+        self.post = posture.init_posture(p.pp)
+        self.gp = p.gp
+        self.gs = gait.init_gait(p.gp)
+        self.sup = supervisor.init_supervisor(p.sp, p.gp.failed_leg)
+        self.decision = supervisor.Decision(supervisor.NONE, (), (), p.gp.failed_leg)
+        self.q_cmd = np.array(p.q_stand if q_initial is None else q_initial, float)
+        self.ramp_q0 = self.q_cmd.copy()
+        self.ramp_q1 = self.q_cmd.copy()
+        self.ramp_T = self.ramp_t = 0.0
+        self.crouch = 0.0
+        self.comp_rx = self.comp_ry = 0.0
+        self.pivot = posture.posture_pivot(p.pp, self.gp.neutral)
+        self.margin = float("inf")
+        self.ik_ok = True
+        self.last_cmd: Optional[Command] = None
+        self.cal_t = 0.0
+        self.trans_from = self.trans_to = None
+        self.trans_stage = 0
+        self.trans_t = 0.0
+        self.ticks = 0
+        self.stance = np.ones(6, bool)
+
+    def copy(self) -> "ControllerState":
+        c = ControllerState.__new__(ControllerState)
+        for k in self.__slots__:
+            v = getattr(self, k)
+            if isinstance(v, np.ndarray):
+                v = v.copy()
+            elif isinstance(v, gait.GaitState):
+                v = v.copy()
+            elif isinstance(v, supervisor.SupervisorState):
+                s = supervisor.SupervisorState(v.failed_leg)
+                s.latched = dict(v.latched)
+                s.imu_bad, s.bus_bad, s.margin_bad = v.imu_bad, v.bus_bad, v.margin_bad
+                s.ik_bad, s.battery_bad = v.ik_bad, v.battery_bad
+                v = s
+            setattr(c, k, v)
+        return c
+
+
+def init_controller(cfg, controller: Optional[str] = None, swing: Optional[str] = None,
+                    gait_kind: Optional[str] = None,
+                    q_initial: Optional[np.ndarray] = None) -> ControllerState:
+    """A disarmed controller. ``controller`` / ``swing`` / ``gait_kind`` override the config."""
+    return ControllerState(ControllerParams(cfg, controller, swing, gait_kind), q_initial)
+
+
+def _start_ramp(s: ControllerState, q0: np.ndarray, q1: np.ndarray) -> None:
+    s.ramp_q0 = np.array(q0, float)
+    s.ramp_q1 = np.array(q1, float)
+    dq = float(np.max(np.abs(s.ramp_q1 - s.ramp_q0)))
+    # smoothstep peaks at 1.5x the mean speed
+    s.ramp_T = max(1.5 * dq / s.params.stand_speed, 0.1)
+    s.ramp_t = 0.0
+
+
+def _ramp(s: ControllerState, dt: float) -> Tuple[np.ndarray, bool]:
+    s.ramp_t += dt
+    x = min(1.0, s.ramp_t / s.ramp_T)
+    k = x * x * (3.0 - 2.0 * x)
+    return s.ramp_q0 + (s.ramp_q1 - s.ramp_q0) * k, x >= 1.0
+
+
+def _handle_mode_request(s: ControllerState, cmd: Command, sample: Sample) -> None:
+    m = cmd.mode
+    if m == "disarm":
+        s.mode = DISARMED
+    elif m == "arm" and s.mode == DISARMED:
+        if not s.sup.latched:
+            s.mode = CALIBRATING
+            s.cal_t = 0.0
+            s.att = attitude.start_gyro_calibration(s.params.ap, s.att)
+    elif m == "sit" and s.mode in (STANDING_UP, READY, WALKING, FIVE_LEG_TRANSITION):
+        s.mode = SITTING
+        s.ramp_T = 0.0
+    elif m == "reset" and s.mode not in (WALKING,):
+        supervisor.clear_faults(s.sup)
+    elif m == "fail_leg":
+        s.sup.failed_leg = cmd.leg
+
+
+def step(state: ControllerState, sample: Sample, command: Optional[Command],
+         dt: float) -> Tuple[ControllerState, np.ndarray, Dict[str, Any]]:
+    """One controller tick (see module docstring). Returns (state, targets (6, 3) rad, record)."""
+    s = state
+    p = s.params
+    cfg = p.cfg
+    if not (dt >= 0.0 and math.isfinite(dt)):
+        dt = 0.0
+    s.t = sample.t
+    s.ticks += 1
+
+    # -- attitude
+    imu = sample.imu
+    if imu is not None:
+        s.att = attitude.update_attitude(p.ap, s.att, imu.accel, imu.gyro, dt, imu.mag)
+    att = s.att
+    rx, ry = attitude.tilt(att)
+    R = attitude.rotation(att)
+
+    # -- command: mode request once per command object; the twist expires
+    if command is not None and command is not s.last_cmd:
+        s.last_cmd = command
+        if command.mode is not None:
+            _handle_mode_request(s, command, sample)
+    cmd = s.last_cmd
+    vx = vy = wz = 0.0
+    expired = False
+    if cmd is not None and cmd.moving:
+        if cmd.expired(sample.t, p.ttl):
+            expired = True
+        else:
+            vx, vy, wz = cmd.vx, cmd.vy, cmd.yaw_rate
+
+    # -- supervisor (margin and IK flags are from the previous tick)
+    mode = s.mode
+    obs = supervisor.Observation(
+        imu_ok=imu is not None, bus_ok=sample.bus_ok,
+        attitude_valid=att.converged and att.calibrated, pitch=rx, roll=ry,
+        on_feet=mode in ON_FEET, margin=s.margin, ik_ok=s.ik_ok, voltage=sample.voltage,
+        command_expired=expired and mode == WALKING, failed_leg=-1)
+    s.sup, dec = supervisor.supervise(p.sp, s.sup, obs)
+    s.decision = dec
+    act = dec.action
+    if act >= supervisor.DISARM:
+        s.mode = DISARMED
+    elif act >= supervisor.SIT and s.mode in (STANDING_UP, READY, WALKING, FIVE_LEG_TRANSITION):
+        s.mode = SITTING
+        s.ramp_T = 0.0
+    if act != supervisor.NONE:
+        vx = vy = wz = 0.0
+    crouch_target = p.crouch_drop if act == supervisor.CROUCH else 0.0
+
+    # -- state machine
+    mode = s.mode
+    torque = True
+    feet = None
+    targets = None
+    margin = float("inf")
+    ik_ok = True
+    if mode == DISARMED:
+        torque = False
+        if sample.joints is not None:
+            s.q_cmd = np.array(sample.joints, float)
+        targets = s.q_cmd
+    elif mode == CALIBRATING:
+        torque = False
+        if sample.joints is not None:
+            s.q_cmd = np.array(sample.joints, float)
+        targets = s.q_cmd
+        s.cal_t += dt
+        if att.calibrated and att.converged and not att.calibrating:
+            s.mode = STANDING_UP
+            _start_ramp(s, s.q_cmd, p.q_stand)
+            torque = True
+        elif s.cal_t > p.cal_timeout:
+            s.sup.latch("calibration", "IMU not calibrated/converged after %.1f s" % s.cal_t)
+            s.mode = DISARMED
+    elif mode == STANDING_UP:
+        targets, done = _ramp(s, dt)
+        if done:
+            s.mode = READY
+            s.gs = gait.init_gait(s.gp)
+            s.post = posture.init_posture(p.pp)
+    elif mode == SITTING:
+        if s.gs.active:                                  # finish the steps first
+            feet, stance = gait.step(s.gp, s.gs, 0.0, 0.0, 0.0, dt)
+        elif s.comp_rx != 0.0 or s.comp_ry != 0.0 or s.crouch != 0.0:
+            s.post, s.comp_rx, s.comp_ry = posture.posture_relax(p.pp, s.post, dt)
+            s.crouch = max(0.0, s.crouch - CROUCH_RATE * dt)
+            feet, stance = s.gs.feet, gait.stance_mask(s.gp, s.gs)
+        else:
+            if s.ramp_T == 0.0:
+                _start_ramp(s, s.q_cmd, p.q_sit)
+            targets, done = _ramp(s, dt)
+            if done:
+                s.mode = DISARMED
+                torque = False
+        if feet is not None:
+            targets, ik_ok, margin = _pose(s, feet, stance, R, dt, posture_on=False)
+    elif mode in (READY, WALKING):
+        # a newly marked failed leg: stop, then reconfigure
+        if dec.five_leg >= 0 and s.gp.failed_leg != dec.five_leg:
+            vx = vy = wz = 0.0
+            if not s.gs.active:
+                _begin_five_leg(s, dec.five_leg)
+        if s.mode == FIVE_LEG_TRANSITION:
+            feet, stance = _five_leg_transition(s, dt)
+        else:
+            if mode == READY and (vx != 0.0 or vy != 0.0 or wz != 0.0):
+                s.mode = WALKING
+            feet, stance = gait.step(s.gp, s.gs, vx, vy, wz, dt)
+            if s.mode == WALKING and not s.gs.active:
+                s.mode = READY
+        s.crouch += max(-CROUCH_RATE * dt, min(CROUCH_RATE * dt, crouch_target - s.crouch))
+        targets, ik_ok, margin = _pose(s, feet, stance, R, dt, posture_on=True)
+    elif mode == FIVE_LEG_TRANSITION:
+        feet, stance = _five_leg_transition(s, dt)
+        targets, ik_ok, margin = _pose(s, feet, stance, R, dt, posture_on=True)
+
+    if targets is None:
+        targets = s.q_cmd
+    s.q_cmd = targets
+    s.margin = margin
+    s.ik_ok = ik_ok
+    gs = s.gs
+    record = {
+        "t": sample.t, "dt": dt, "state": s.mode, "torque": torque,
+        "phase": gs.phase, "gait_active": gs.active, "stance": s.stance.copy(),
+        "twist": (gs.vx, gs.vy, gs.wz), "comp_rx": s.comp_rx, "comp_ry": s.comp_ry,
+        "crouch": s.crouch, "margin": margin, "ik_ok": ik_ok, "pitch": rx, "roll": ry,
+        "action": dec.name, "faults": dec.faults, "failed_leg": s.gp.failed_leg,
+        "calibrated": att.calibrated, "converged": att.converged,
+    }
+    return s, targets, record
+
+
+def _pose(s: ControllerState, feet: np.ndarray, stance: np.ndarray, R: np.ndarray, dt: float,
+          posture_on: bool):
+    """Posture compensation + body-pose IK. Returns (targets, ik_ok, margin)."""
+    p = s.params
+    s.stance = stance
+    if posture_on:
+        e_x, e_y = posture.cog_error(p.pp, feet, stance, R, s.gp.neutral, s.comp_rx, s.comp_ry,
+                                     s.pivot)
+        s.post, s.comp_rx, s.comp_ry, _ = posture.posture_update(p.pp, s.post, e_x, e_y, dt)
+    if s.comp_rx != 0.0 or s.comp_ry != 0.0 or s.crouch != 0.0:
+        feet_cmd = kinematics.body_pose_feet(feet, (0.0, 0.0, -s.crouch), rx=s.comp_rx,
+                                             ry=s.comp_ry, pivot=s.pivot)
+    else:
+        feet_cmd = feet
+    ik = kinematics.legs_ik(p.cfg, feet_cmd)
+    ok = ik.reachable & ik.in_limits
+    if s.gp.failed_leg >= 0:
+        ok = ok.copy()
+        ok[s.gp.failed_leg] = True      # the parked leg may rest against a limit
+    margin = stability.stability_margin(feet_cmd, stance, R, p.cog)
+    return ik.angles, bool(ok.all()), margin
+
+
+def _begin_five_leg(s: ControllerState, leg: int) -> None:
+    gp_new = s.params.gait_params(leg)
+    s.trans_from = s.gs.feet.copy()
+    s.trans_to = gp_new.neutral.copy()
+    s.gp = gp_new
+    s.mode = FIVE_LEG_TRANSITION
+    s.trans_stage = 0
+    s.trans_t = 0.0
+
+
+def _five_leg_transition(s: ControllerState, dt: float):
+    """Stage 0: all feet translate together (body shift); stage 1: lift the failed leg."""
+    leg = s.gp.failed_leg
+    s.trans_t += dt
+    x = min(1.0, s.trans_t / SHIFT_TIME)
+    k = x * x * (3.0 - 2.0 * x)
+    a, b = s.trans_from, s.trans_to
+    feet = a.copy()
+    work = [i for i in range(6) if i != leg]
+    shift = b[work[0]] - a[work[0]]
+    stance = np.ones(6, bool)
+    if s.trans_stage == 0:
+        feet += shift * k
+        if x >= 1.0:
+            s.trans_stage, s.trans_t = 1, 0.0
+    else:
+        feet += shift
+        feet[leg] = (a[leg] + shift) + (b[leg] - a[leg] - shift) * k
+        stance[leg] = False
+        if x >= 1.0:
+            s.gs = gait.init_gait(s.gp)
+            s.mode = READY
+            stance = gait.stance_mask(s.gp, s.gs)
+            feet = s.gs.feet
+    return feet, stance

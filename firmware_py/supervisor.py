@@ -1,0 +1,160 @@
+"""Safety supervisor: observations in, one decision out. Pure logic, no I/O.
+
+Every tick the controller hands an ``Observation`` to ``supervise``; the answer
+is a ``Decision`` whose ``action`` is the most severe of all active faults:
+
+    NONE < HOLD < CROUCH < SIT < DISARM
+
+* HOLD   -- walking is not allowed: the twist is forced to zero (the gait
+            ramps down and stops on its neutral footholds); posture control
+            keeps running.
+* CROUCH -- HOLD, and the body is lowered by ``cfg.loop.crouch_drop``.
+* SIT    -- stop, sit down, disarm.
+* DISARM -- torque off at once.
+
+Faults (name: trigger -> action, latched?)
+
+    imu           N consecutive IMU read failures           -> SIT,    latched
+    bus           N consecutive servo-bus write failures    -> DISARM, latched
+    tilt          max(|pitch|, |roll|) > tilt_sit           -> SIT,    latched
+    tilt_high     max(|pitch|, |roll|) > tilt_crouch        -> CROUCH, clears below
+    margin        stability margin < margin_min, N ticks    -> HOLD,   latched
+    ik            IK unreachable / joint limit, N ticks     -> HOLD,   latched
+    battery       voltage < battery_low for N ticks         -> SIT,    latched
+    command_timeout  a moving command has expired           -> HOLD,   clears with a fresh command
+
+A latched fault stays until ``clear_faults`` (the operator's "reset"
+command); while latched its action holds. The tilt and margin checks run only
+when the observation says the attitude is valid / the robot is on its feet.
+``five_leg`` carries the leg marked failed (-1: none).
+"""
+import math
+from dataclasses import dataclass
+from typing import Dict, NamedTuple, Optional, Tuple
+
+NONE, HOLD, CROUCH, SIT, DISARM = 0, 1, 2, 3, 4
+ACTION_NAMES = ("none", "hold", "crouch", "sit", "disarm")
+FAULT_ACTION = {
+    "imu": SIT, "bus": DISARM, "tilt": SIT, "tilt_high": CROUCH, "margin": HOLD,
+    "ik": HOLD, "battery": SIT, "command_timeout": HOLD, "calibration": DISARM,
+}
+
+
+@dataclass(frozen=True)
+class SupervisorParams:
+    tilt_crouch: float = math.radians(30.0)
+    tilt_sit: float = math.radians(40.0)
+    margin_min: float = 0.0
+    margin_ticks: int = 5
+    ik_fault_ticks: int = 5
+    imu_fault_ticks: int = 5
+    bus_fault_ticks: int = 3
+    battery_low: float = 6.6
+    battery_ticks: int = 100
+
+    @classmethod
+    def from_config(cls, cfg) -> "SupervisorParams":
+        s = cfg.supervisor
+        return cls(tilt_crouch=s.tilt_crouch, tilt_sit=s.tilt_sit, margin_min=s.margin_min,
+                   margin_ticks=s.margin_ticks, ik_fault_ticks=s.ik_fault_ticks,
+                   imu_fault_ticks=s.imu_fault_ticks, bus_fault_ticks=s.bus_fault_ticks,
+                   battery_low=s.battery_low, battery_ticks=s.battery_ticks)
+
+
+class Observation(NamedTuple):
+    imu_ok: bool = True
+    bus_ok: bool = True
+    attitude_valid: bool = False        # tilt is meaningful (filter initialised/converged)
+    pitch: float = 0.0                  # rad (rx)
+    roll: float = 0.0                   # rad (ry)
+    on_feet: bool = False               # standing or walking: margin and IK are meaningful
+    margin: float = float("inf")        # m, stability margin
+    ik_ok: bool = True
+    voltage: Optional[float] = None     # V
+    command_expired: bool = False       # a moving command has expired
+    failed_leg: int = -1
+
+
+class Decision(NamedTuple):
+    action: int
+    faults: Tuple[str, ...]             # active faults (latched and transient), sorted
+    latched: Tuple[str, ...]
+    five_leg: int = -1
+
+    @property
+    def name(self) -> str:
+        return ACTION_NAMES[self.action]
+
+    @property
+    def allows_walking(self) -> bool:
+        return self.action == NONE
+
+
+class SupervisorState:
+    """Counters and latched faults (mutable, updated in place)."""
+
+    __slots__ = ("latched", "imu_bad", "bus_bad", "margin_bad", "ik_bad", "battery_bad",
+                 "failed_leg")
+
+    def __init__(self, failed_leg: int = -1):
+        self.latched: Dict[str, str] = {}
+        self.imu_bad = self.bus_bad = self.margin_bad = self.ik_bad = self.battery_bad = 0
+        self.failed_leg = failed_leg
+
+    def latch(self, name: str, reason: str) -> None:
+        if name not in self.latched:
+            self.latched[name] = reason
+
+
+def init_supervisor(params: SupervisorParams, failed_leg: int = -1) -> SupervisorState:
+    return SupervisorState(failed_leg)
+
+
+def clear_faults(state: SupervisorState) -> SupervisorState:
+    """Operator reset: forget latched faults and counters (the failed leg stays marked)."""
+    state.latched.clear()
+    state.imu_bad = state.bus_bad = state.margin_bad = state.ik_bad = state.battery_bad = 0
+    return state
+
+
+def supervise(p: SupervisorParams, s: SupervisorState,
+              obs: Observation) -> Tuple[SupervisorState, Decision]:
+    transient = []
+    s.imu_bad = 0 if obs.imu_ok else s.imu_bad + 1
+    if s.imu_bad >= p.imu_fault_ticks:
+        s.latch("imu", "%d consecutive IMU failures" % s.imu_bad)
+    s.bus_bad = 0 if obs.bus_ok else s.bus_bad + 1
+    if s.bus_bad >= p.bus_fault_ticks:
+        s.latch("bus", "%d consecutive servo-bus failures" % s.bus_bad)
+    if obs.attitude_valid:
+        tilt = max(abs(obs.pitch), abs(obs.roll))
+        if tilt > p.tilt_sit:
+            s.latch("tilt", "tilt %.1f deg > %.1f" % (math.degrees(tilt), math.degrees(p.tilt_sit)))
+        elif tilt > p.tilt_crouch:
+            transient.append("tilt_high")
+    if obs.on_feet:
+        s.margin_bad = s.margin_bad + 1 if obs.margin < p.margin_min else 0
+        if s.margin_bad >= p.margin_ticks:
+            s.latch("margin", "stability margin %.1f mm < %.1f for %d ticks"
+                    % (obs.margin * 1e3, p.margin_min * 1e3, s.margin_bad))
+        s.ik_bad = 0 if obs.ik_ok else s.ik_bad + 1
+        if s.ik_bad >= p.ik_fault_ticks:
+            s.latch("ik", "IK unreachable or at a joint limit for %d ticks" % s.ik_bad)
+    else:
+        s.margin_bad = s.ik_bad = 0
+    if obs.voltage is not None:
+        s.battery_bad = s.battery_bad + 1 if obs.voltage < p.battery_low else 0
+        if s.battery_bad >= p.battery_ticks:
+            s.latch("battery", "battery %.2f V < %.2f V" % (obs.voltage, p.battery_low))
+    if obs.command_expired:
+        transient.append("command_timeout")
+    if obs.failed_leg >= 0:
+        s.failed_leg = obs.failed_leg
+    action = NONE
+    for name in s.latched:
+        action = max(action, FAULT_ACTION.get(name, SIT))
+    for name in transient:
+        action = max(action, FAULT_ACTION[name])
+    latched = tuple(sorted(s.latched))
+    faults = tuple(sorted(set(latched) | set(transient)))
+    return s, Decision(action=action, faults=faults, latched=latched, five_leg=s.failed_leg)
