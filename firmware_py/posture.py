@@ -53,6 +53,16 @@ Law
   pitch) .. 3-12 s (fuzzy lateral). A careful engineer wants zero error on a
   roof, so this is the default; ``positional`` is kept for the comparison.
 
+  Caution, found while testing: the plant (body tilt -> CoG error) is static,
+  the sensed error reacts to the last command within one tick. The positional
+  law then closes a sampled loop through its derivative term with gain
+  ~ K_SI H Kd / (tau_f + dt) per tick -- about 6 for Kd = 0.15, a 5 Hz filter
+  and 100 Hz -- which is unstable (spectral radius of the linearised loop with
+  Kp 0.5, Kd 0.15: 6.9 at a 5 Hz cutoff, still 1.3 at 0.3 Hz). The slew limit
+  bounds it to a small limit cycle. The incremental law integrates Kd de into Kd e instead: per-tick gain
+  K_SI H Kd ~ 0.25, stable, and it stays stable with 100 ms of actuator delay.
+  Use ``positional`` only with a small Kd.
+
 Both laws: the derivative is a first-order low-pass filtered difference
 (``derivative_cutoff_hz``); the angles are slew-limited to ``max_rate`` and
 clamped to +-``max_compensation``. In the incremental law the clamp is on the
