@@ -54,6 +54,7 @@ DISARMED, CALIBRATING, STANDING_UP, READY, WALKING, SITTING, FIVE_LEG_TRANSITION
 MODES = (DISARMED, CALIBRATING, STANDING_UP, READY, WALKING, SITTING, FIVE_LEG_TRANSITION)
 ON_FEET = (READY, WALKING, FIVE_LEG_TRANSITION)
 CROUCH_RATE = 0.02      # m/s, body lowering / raising speed for a crouch
+BACKOFF_ITERATIONS = 5   # posture back-off bisection steps at a joint limit
 SHIFT_TIME = 1.0        # s, five-leg transition: body shift, then leg lift (each)
 
 
@@ -335,18 +336,59 @@ def _pose(s: ControllerState, feet: np.ndarray, stance: np.ndarray, R: np.ndarra
         e_x, e_y = posture.cog_error(p.pp, feet, stance, R, s.gp.neutral, s.comp_rx, s.comp_ry,
                                      s.pivot)
         s.post, s.comp_rx, s.comp_ry, _ = posture.posture_update(p.pp, s.post, e_x, e_y, dt)
+    trans = (0.0, 0.0, -s.crouch)
     if s.comp_rx != 0.0 or s.comp_ry != 0.0 or s.crouch != 0.0:
-        feet_cmd = kinematics.body_pose_feet(feet, (0.0, 0.0, -s.crouch), rx=s.comp_rx,
-                                             ry=s.comp_ry, pivot=s.pivot)
+        feet_cmd = kinematics.body_pose_feet(feet, trans, rx=s.comp_rx, ry=s.comp_ry,
+                                             pivot=s.pivot)
     else:
         feet_cmd = feet
     ik = kinematics.legs_ik(p.cfg, feet_cmd)
     ok = ik.reachable & ik.in_limits
-    if s.gp.failed_leg >= 0:
-        ok = ok.copy()
-        ok[s.gp.failed_leg] = True      # the parked leg may rest against a limit
+    if s.comp_rx != 0.0 or s.comp_ry != 0.0:
+        # The compensation must leave every supporting leg within its joints, and
+        # every working leg room to lift its foot h above the neutral foothold
+        # (else the swing feet drag: the femur limit is close at the standing
+        # pose). If it does not, back it off (bisection on a common scale) to the
+        # largest feasible one and write that into the posture state (no wind-up).
+        lifted = s.gp.neutral.copy()
+        lifted[:, 2] += s.gp.height
+        work = np.ones(6, bool)
+        if s.gp.failed_leg >= 0:
+            work[s.gp.failed_leg] = False
+
+        def feasible(k: float, fk: Optional[np.ndarray] = None):
+            if fk is None:
+                fk = kinematics.body_pose_feet(feet, trans, rx=k * crx, ry=k * cry,
+                                               pivot=s.pivot)
+            ik_k = kinematics.legs_ik(p.cfg, fk)
+            ok_k = ik_k.reachable & ik_k.in_limits
+            lk = kinematics.legs_ik(p.cfg, kinematics.body_pose_feet(
+                lifted, trans, rx=k * crx, ry=k * cry, pivot=s.pivot))
+            good = bool(ok_k[stance].all()) and bool((lk.reachable & lk.in_limits)[work].all())
+            return good, (fk, ik_k, ok_k)
+
+        crx, cry = s.comp_rx, s.comp_ry
+        good, _ = feasible(1.0, feet_cmd)
+        if not good:
+            lo, hi = 0.0, 1.0
+            best = None
+            for _ in range(BACKOFF_ITERATIONS):
+                k = 0.5 * (lo + hi)
+                good_k, res = feasible(k)
+                if good_k:
+                    lo, best = k, res
+                else:
+                    hi = k
+            if best is None:
+                best = feasible(0.0)[1]
+            feet_cmd, ik, ok = best
+            s.comp_rx, s.comp_ry = lo * crx, lo * cry
+            s.post = s.post._replace(comp_rx=s.comp_rx, comp_ry=s.comp_ry)
+    # A swing foot clamped at a joint limit only rises less; the fault that
+    # matters is a supporting leg that cannot hold its foothold.
+    ik_ok = bool(ok[stance].all())
     margin = stability.stability_margin(feet_cmd, stance, R, p.cog)
-    return ik.angles, bool(ok.all()), margin
+    return ik.angles, ik_ok, margin
 
 
 def _begin_five_leg(s: ControllerState, leg: int) -> None:
