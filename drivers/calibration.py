@@ -234,3 +234,52 @@ def save_calibration(path: str, cal: Calibration, written_by: str = "hexapod cal
     text = dump_calibration(cal, written_by)
     parse_calibration(yaml.safe_load(text), source=path)   # never write what we cannot read
     atomic_write_text(path, text, backup=True)
+
+
+# --------------------------------------------------------------------------- IMU calibration math
+
+def level_from_accel(accel: Any) -> Tuple[float, float]:
+    """(rx, ry) such that Ry(ry) Rx(rx) turns the mean specific force onto +z.
+
+    ``accel`` is the mean body-frame accelerometer reading of the robot
+    standing still on a level surface (about +9.81 on z).
+    """
+    ax, ay, az = (float(v) for v in accel)
+    n = math.sqrt(ax * ax + ay * ay + az * az)
+    if not 5.0 < n < 15.0:
+        raise CalibrationError("level calibration: |accel| = %.2f m/s^2 is not gravity (is the "
+                               "IMU working and the robot still?)" % n)
+    if az <= 0:
+        raise CalibrationError("level calibration: gravity reads on body -z (accel %s): check "
+                               "imu.chip_to_body" % ([round(ax, 2), round(ay, 2), round(az, 2)],))
+    rx = math.atan2(ay, az)
+    ry = math.atan2(-ax, math.hypot(ay, az))
+    return rx, ry
+
+
+def imu_calibration_from_samples(accels: Any, gyros: Any, max_gyro_std: float = 0.02,
+                                 max_accel_std: float = 0.3, max_tilt: float = 0.35
+                                 ) -> ImuCalibration:
+    """Gyro bias and level from body-frame samples taken standing still (uncalibrated).
+
+    Raises ``CalibrationError`` if the robot moved (noise above the limits,
+    rad/s and m/s^2) or the mounting tilt exceeds ``max_tilt`` rad.
+    """
+    import numpy as np
+    a = np.asarray(accels, dtype=float)
+    g = np.asarray(gyros, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 3 or a.shape != g.shape or len(a) < 10:
+        raise CalibrationError("IMU calibration needs at least 10 samples of accel and gyro")
+    if float(g.std(axis=0).max()) > max_gyro_std or float(a.std(axis=0).max()) > max_accel_std:
+        raise CalibrationError("IMU calibration: the robot moved (gyro std %.4f rad/s, accel std "
+                               "%.3f m/s^2); keep it still and retry"
+                               % (g.std(axis=0).max(), a.std(axis=0).max()))
+    rx, ry = level_from_accel(a.mean(axis=0))
+    if math.hypot(rx, ry) > max_tilt:
+        raise CalibrationError("IMU calibration: tilt %.1f deg is more than a mounting error; "
+                               "stand the robot on a level surface (or fix imu.chip_to_body)"
+                               % math.degrees(math.hypot(rx, ry)))
+    cal = ImuCalibration(gyro_bias=(0.0, 0.0, 0.0), level=(rx, ry))
+    r = np.array(cal.level_matrix())
+    bias = r @ g.mean(axis=0)
+    return ImuCalibration(gyro_bias=tuple(float(x) for x in bias), level=(rx, ry))  # type: ignore
