@@ -42,8 +42,8 @@ _GAIN_KEYS = ("kp_x", "kd_x", "kp_y", "kd_y")
 
 def _grid_pos(u: float) -> Tuple[int, float]:
     """Cell index (0..3) and fraction (0..1) of a normalised input on the 5 peaks."""
-    if not u == u:      # NaN: treat as zero error (largest gains are not safe; see posture)
-        u = 0.0
+    if not u == u:      # NaN: the outermost set, i.e. the smallest (most cautious) gains
+        return 3, 1.0
     g = (u + 1.0) * 2.0
     if g <= 0.0:
         return 0, 0.0

@@ -112,3 +112,8 @@ def test_bad_rule_table_is_rejected(robot):
                              error_range=0.03, rate_range=0.1))
     with pytest.raises(ValueError, match="rules"):
         FuzzyGainScheduler(bad)
+
+
+def test_nan_input_gets_the_most_cautious_gains(robot, sched):
+    r = robot.posture.error_range
+    assert sched.gains(float("nan"), 0.0, 0.0, 0.0)[:2] == sched.gains(r, 0.0, 0.0, 0.0)[:2]

@@ -110,6 +110,27 @@ def test_lateral_slope_is_levelled(params, feet):
     assert hist[-1, 3] == pytest.approx(-th, abs=math.radians(0.3))
 
 
+@pytest.mark.parametrize("delay_ticks", [0, 3, 10])
+def test_incremental_law_tolerates_actuator_delay(robot, feet, delay_ticks):
+    """Servo and filter lag: the compensation reaches the body some ticks late."""
+    params = P.PostureParams.from_config(robot, controller="baseline")
+    r_slope = rotation_xyz(SLOPES["2/12"], 0.0, 0.0)
+    pivot = P.posture_pivot(params, feet)
+    st = P.init_posture(params)
+    applied = [(0.0, 0.0)] * (delay_ticks + 1)
+    errs = []
+    for _ in range(1500):
+        rx, ry = applied[0]
+        r_body, f_body = _apply(r_slope, feet, rx, ry, pivot)
+        e = P.cog_error(params, f_body, ALL, r_body, feet)
+        st, crx, cry, _ = P.posture_update(params, st, e[0], e[1], 0.01)
+        applied = applied[1:] + [(crx, cry)]
+        errs.append(e[1])
+    errs = np.abs(np.array(errs))
+    assert np.max(errs[-300:]) < 0.2e-3                 # settled, no limit cycle
+    assert np.max(errs) <= errs[0] + 1e-9               # no overshoot beyond the start
+
+
 def test_positional_law_leaves_a_steady_state_error(robot, feet):
     # P only: with the paper's Kd the sampled positional loop is unstable (posture.py docstring)
     params = P.PostureParams.from_config(robot, controller="baseline")._replace(
