@@ -1,0 +1,106 @@
+"""Fixed-rate loop: absolute deadlines, overruns skipped and counted, no burst, real dt."""
+import numpy as np
+import pytest
+
+from hexapod.firmware_py import loop
+from hexapod.firmware_py.commands import Command
+from hexapod.hal.errors import BusError
+from hexapod.hal.fake import FakeClock, fake_hal
+
+P = 0.01
+
+
+def test_deadlines_are_absolute_and_dt_is_measured():
+    clock = FakeClock(start=5.0)
+    times, dts = [], []
+
+    def tick(now, dt):
+        times.append(now)
+        dts.append(dt)
+        clock.advance(0.003)          # some work, less than a period
+        return len(times) < 50
+    st = loop.RateLoop(clock, P).run(tick)
+    assert st.ticks == 50 and st.overruns == 0
+    # tick k starts at t0 + k P exactly: work time does not accumulate
+    assert np.allclose(times, 5.0 + P * np.arange(50), atol=1e-9)
+    assert dts[0] == 0.0 and np.allclose(dts[1:], P)
+    assert sum(st.hist) == 50 and st.hist[0] == 50
+
+
+def test_overrun_is_skipped_and_counted_without_a_burst():
+    clock = FakeClock()
+    times, dts = [], []
+
+    def tick(now, dt):
+        times.append(now)
+        dts.append(dt)
+        if len(times) == 10:
+            clock.advance(2.5 * P)    # a slow step: two deadlines pass during it
+        return len(times) < 30
+    st = loop.RateLoop(clock, P).run(tick)
+    # the first passed deadline gets no tick (skipped, counted); the second runs late
+    assert st.overruns == 1
+    gaps = np.diff(times)
+    # no burst: never two ticks closer than (almost) a period after the overrun
+    assert gaps.min() > 0.49 * P
+    # the late tick runs once, at 2.5 P after tick 10; then back on the P grid
+    assert times[10] - times[9] == pytest.approx(2.5 * P)
+    assert times[11] - times[10] == pytest.approx(0.5 * P)
+    assert np.allclose(np.array(times[11:]) % P, 0.0, atol=1e-9) or \
+        np.allclose((np.array(times[11:]) + 1e-12) % P, 0.0, atol=1e-9)
+    # the real dt is passed, not the nominal period
+    assert dts[10] == pytest.approx(2.5 * P)
+    assert st.late_ticks == 1
+    assert st.max_late == pytest.approx(0.5 * P)
+    assert st.hist[loop.JITTER_BINS_US.index(10000)] == 1     # 5 ms late: the <10 ms bin
+
+
+def test_many_periods_late_skips_them_all_in_one_go():
+    clock = FakeClock()
+    times = []
+
+    def tick(now, dt):
+        times.append(now)
+        if len(times) == 3:
+            clock.advance(10.2 * P)
+        return len(times) < 6
+    st = loop.RateLoop(clock, P).run(tick)
+    assert st.overruns == 9          # 10 deadlines passed: 9 skipped, the last one runs late
+    assert len(times) == 6
+    assert np.diff(times).min() > 0.1 * P
+
+
+def test_bad_period_is_an_error():
+    with pytest.raises(ValueError, match="period"):
+        loop.RateLoop(FakeClock(), 0.0)
+
+
+def test_run_arms_stands_walks_and_stops_on_the_fake_hal(robot):
+    hal = fake_hal(initial=np.zeros((6, 3)))
+    recs = []
+
+    def source(t):
+        return Command(vy=0.1) if t < 2.0 else Command()
+    st = loop.run(hal, robot, source, 4.0, on_tick=lambda r, s: recs.append(r))
+    states = [r["state"] for r in recs]
+    order = [x for i, x in enumerate(states) if i == 0 or states[i - 1] != x]
+    assert order == ["calibrating", "standing_up", "ready", "walking", "ready"], order
+    assert st.t_ready is not None and st.final_state == "ready"
+    assert st.overruns == 0 and st.ticks == len(recs)
+    assert all(r["compute_s"] >= 0 for r in recs)
+    assert hal.servos.torque.all()
+
+
+def test_run_survives_bus_errors_and_the_supervisor_disarms(robot):
+    hal = fake_hal()
+    recs = []
+
+    def source(t):
+        if 0.5 < t < 0.6:
+            hal.servos.fail_next = 10
+        return Command(vy=0.05)
+    st = loop.run(hal, robot, source, 3.0, on_tick=lambda r, s: recs.append(r))
+    assert st.bus_errors >= robot.supervisor.bus_fault_ticks
+    assert st.final_state == "disarmed"
+    assert "bus" in st.faults
+    assert not hal.servos.torque.any()

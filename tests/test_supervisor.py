@@ -1,0 +1,94 @@
+"""Supervisor: each fault gives its decision; latched faults stay until reset."""
+import math
+
+import pytest
+
+from hexapod.firmware_py import supervisor as sv
+from hexapod.firmware_py.commands import Command
+
+P = sv.SupervisorParams(tilt_crouch=math.radians(30), tilt_sit=math.radians(40), margin_min=0.0,
+                        margin_ticks=3, ik_fault_ticks=2, imu_fault_ticks=4, bus_fault_ticks=2,
+                        battery_low=6.6, battery_ticks=3)
+OK = sv.Observation(attitude_valid=True, on_feet=True, margin=0.05, voltage=8.0)
+
+
+def feed(obs, n, s=None):
+    s = s or sv.init_supervisor(P)
+    d = None
+    for _ in range(n):
+        s, d = sv.supervise(P, s, obs)
+    return s, d
+
+
+def test_healthy_robot_may_walk(robot):
+    p = sv.SupervisorParams.from_config(robot)
+    s, d = sv.supervise(p, sv.init_supervisor(p), OK)
+    assert d.action == sv.NONE and d.allows_walking and d.faults == ()
+
+
+@pytest.mark.parametrize("change,ticks,fault,action", [
+    (dict(imu_ok=False), 4, "imu", sv.SIT),
+    (dict(bus_ok=False), 2, "bus", sv.DISARM),
+    (dict(pitch=math.radians(45)), 1, "tilt", sv.SIT),
+    (dict(margin=-0.001), 3, "margin", sv.HOLD),
+    (dict(ik_ok=False), 2, "ik", sv.HOLD),
+    (dict(voltage=6.0), 3, "battery", sv.SIT),
+])
+def test_latched_faults(change, ticks, fault, action):
+    bad = OK._replace(**change)
+    s, d = feed(bad, ticks - 1)
+    assert d is None or fault not in d.faults          # not before N ticks in a row
+    s, d = feed(bad, 1, s)
+    assert fault in d.latched and d.action == action
+    s, d = feed(OK, 10, s)                             # the cause went away: still latched
+    assert fault in d.latched and d.action == action
+    sv.clear_faults(s)
+    s, d = feed(OK, 1, s)
+    assert d.action == sv.NONE and d.faults == ()
+
+
+def test_a_good_tick_resets_the_counters():
+    s = sv.init_supervisor(P)
+    for _ in range(10):
+        s, d = sv.supervise(P, s, OK._replace(imu_ok=False))
+        s, d = sv.supervise(P, s, OK)
+    assert d.action == sv.NONE
+
+
+def test_tilt_crouch_is_transient_and_ignored_without_attitude():
+    s, d = feed(OK._replace(roll=math.radians(33)), 1)
+    assert d.action == sv.CROUCH and d.latched == ()
+    s, d = feed(OK, 1, s)
+    assert d.action == sv.NONE
+    s, d = feed(OK._replace(attitude_valid=False, roll=math.radians(80)), 1)
+    assert d.action == sv.NONE
+
+
+def test_margin_and_ik_only_count_on_feet():
+    s, d = feed(OK._replace(on_feet=False, margin=-1.0, ik_ok=False), 10)
+    assert d.action == sv.NONE
+
+
+def test_expired_walk_command_holds_and_clears():
+    s, d = feed(OK._replace(command_expired=True), 1)
+    assert d.action == sv.HOLD and "command_timeout" in d.faults and not d.latched
+    s, d = feed(OK, 1, s)
+    assert d.action == sv.NONE
+
+
+def test_most_severe_action_wins_and_five_leg_is_reported():
+    s, d = feed(OK._replace(margin=-1.0, bus_ok=False, failed_leg=2), 3)
+    assert d.action == sv.DISARM and set(d.latched) == {"bus", "margin"}
+    assert d.five_leg == 2
+
+
+def test_command_ttl():
+    c = Command(vy=0.1, t=10.0, ttl=0.2)
+    assert not c.expired(10.2, 0.5) and c.expired(10.21, 0.5)
+    assert Command(vy=0.1, t=10.0).expired(10.6, 0.5)
+    with pytest.raises(ValueError, match="mode"):
+        Command(mode="dance")
+    with pytest.raises(ValueError, match="ttl"):
+        Command(ttl=0.0)
+    with pytest.raises(ValueError, match="leg"):
+        Command(mode="fail_leg", leg=7)
