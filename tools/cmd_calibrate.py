@@ -1,0 +1,281 @@
+"""``hexapod calibrate servo|imu``: servo offsets and IMU bias / level.
+
+Servo offsets (board register 0x28, int16 units, +-511, ~0.088 deg/unit)::
+
+    hexapod calibrate servo pose                 # torque on, all joints to the calibration pose
+    hexapod calibrate servo show                 # board (0x70) and file values, all 18 servos
+    hexapod calibrate servo step 5 +10           # servo id 5: offset += 10 units
+    hexapod calibrate servo set 5 -40            # servo id 5: offset = -40 units
+    hexapod calibrate servo interactive          # terminal: "5 +3", "5 =-40", "show", "save", "quit"
+
+The calibration pose is the model all-zero pose: coxa straight out, femur
+horizontal, tibia straight down (docs/conventions.md). Every change is written
+to the board (0x28), read back (0x70) and verified, then saved to the
+calibration file (``cfg.calibration_path`` or ``--file``; atomic, one
+``.bak``). With ``hardware.board.offset_mode: host`` the offsets are applied by
+the driver instead: the tool only writes the file and re-sends the pose.
+
+IMU (robot standing still on a level surface)::
+
+    hexapod calibrate imu [--seconds 3]          # gyro bias + level -> calibration file
+    hexapod calibrate imu --emulate              # dry run on the register emulator
+
+Use ``--port`` to talk to ``hexapod emulate board`` instead of the robot.
+"""
+import argparse
+import math
+import sys
+import time
+from typing import Dict, List, Optional
+
+SERVO_IDS = list(range(1, 19))
+
+
+def register(sub: "argparse._SubParsersAction") -> None:
+    p = sub.add_parser("calibrate", help="servo offsets and IMU calibration")
+    csub = p.add_subparsers(dest="calibrate_command", metavar="WHAT")
+    s = csub.add_parser("servo", help="servo calibration offsets (board 0x28 + calibration file)")
+    s.add_argument("--port", default=None, help="serial port (default: hardware.board.port)")
+    s.add_argument("--file", default=None, help="calibration file (default: from the config)")
+    ssub = s.add_subparsers(dest="servo_action", metavar="ACTION")
+    ssub.add_parser("pose", help="torque on and move every joint to the calibration pose")
+    ssub.add_parser("show", help="offsets on the board and in the file")
+    st = ssub.add_parser("step", help="change one servo's offset by DELTA units")
+    st.add_argument("servo_id", type=int)
+    st.add_argument("delta", type=int)
+    se = ssub.add_parser("set", help="set one servo's offset to UNITS")
+    se.add_argument("servo_id", type=int)
+    se.add_argument("units", type=int)
+    ssub.add_parser("interactive", help="step offsets from the terminal")
+    ssub.add_parser("sync", help="write every offset in the file to the board and verify")
+    s.set_defaults(func=run_servo)
+    i = csub.add_parser("imu", help="gyro bias and level while standing still")
+    i.add_argument("--seconds", type=float, default=3.0, help="averaging time (default 3 s)")
+    i.add_argument("--file", default=None, help="calibration file (default: from the config)")
+    i.add_argument("--emulate", action="store_true",
+                   help="use the I2C register emulator (a tilted, biased, still IMU)")
+    i.set_defaults(func=run_imu)
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+# --------------------------------------------------------------------------- servo
+
+class ServoCalibrator:
+    def __init__(self, cfg, board, path: str, out=sys.stdout):
+        from hexapod.drivers.calibration import load_calibration
+        self.cfg, self.board, self.path, self.out = cfg, board, path, out
+        self.cal = load_calibration(path)
+        self.host_mode = getattr(cfg.board, "offset_mode", "board") == "host"
+        self.unit = float(getattr(cfg.board, "offset_unit_deg", 0.088))
+        self.dirty = False
+
+    def say(self, text: str) -> None:
+        print(text, file=self.out)
+        self.out.flush()
+
+    def pose(self) -> None:
+        import numpy as np
+        from hexapod.drivers.muto_board import MutoServoBus
+        bus = MutoServoBus(self.cfg, self.board, self.cal)
+        self.board.stop()
+        bus.set_torque(True)
+        bus.write_joint_targets(np.zeros((6, 3)), 1.0)
+        self.say("calibration pose sent: coxa straight out, femur horizontal, tibia straight down")
+
+    def board_offsets(self) -> Dict[int, Optional[int]]:
+        from hexapod.hal import BusError
+        out: Dict[int, Optional[int]] = {}
+        for sid in SERVO_IDS:
+            try:
+                out[sid] = self.board.read_offset(sid)
+            except BusError:
+                out[sid] = None
+        return out
+
+    def show(self) -> None:
+        names = self.cfg.geometry.legs
+        ids = self.cfg.servos.ids
+        where = {int(ids[leg, j]): "%s %s" % (names[leg].name, ("coxa", "femur", "tibia")[j])
+                 for leg in range(6) for j in range(3)}
+        board = {} if self.host_mode else self.board_offsets()
+        self.say("servo  joint       file   board    deg   (%s, %.3f deg/unit, mode %s)"
+                 % (self.path, self.unit, "host" if self.host_mode else "board"))
+        for sid in SERVO_IDS:
+            f = self.cal.offset(sid)
+            b = board.get(sid, "-")
+            flag = "" if self.host_mode or b == f else "  <- differs"
+            self.say("%5d  %-10s %5d  %6s  %+6.2f%s" % (sid, where.get(sid, "?"), f,
+                                                       "?" if b is None else b, f * self.unit,
+                                                       flag))
+
+    def apply(self, sid: int, units: int) -> int:
+        from hexapod.drivers import muto_protocol as P
+        from hexapod.tools.cli import CommandError
+        if sid not in SERVO_IDS:
+            raise CommandError("servo id must be 1..18, got %d" % sid)
+        if not -P.OFFSET_LIMIT <= units <= P.OFFSET_LIMIT:
+            raise CommandError("offset %d for servo %d is outside +-%d units"
+                               % (units, sid, P.OFFSET_LIMIT))
+        if self.host_mode:
+            self.cal = self.cal.with_offsets({sid: units})
+            self.pose()
+        else:
+            self.board.set_offset(sid, units)
+            back = self.board.read_offset(sid)
+            if back != units:
+                raise CommandError("servo %d: wrote offset %d but the board reads back %d (not "
+                                   "saved)" % (sid, units, back))
+            self.cal = self.cal.with_offsets({sid: units})
+        self.dirty = True
+        self.say("servo %d offset %d units (%+.2f deg)%s"
+                 % (sid, units, units * self.unit, "" if self.host_mode else ", verified"))
+        return units
+
+    def save(self) -> None:
+        from hexapod.drivers.calibration import save_calibration
+        save_calibration(self.path, self.cal)
+        self.dirty = False
+        self.say("saved %s" % self.path)
+
+    def interactive(self, lines=None) -> None:
+        self.say("commands: '<id> +N' / '<id> -N' step, '<id> =N' set, 'show', 'pose', 'save', "
+                 "'quit'")
+        source = lines if lines is not None else _stdin_lines()
+        from hexapod.tools.cli import CommandError
+        for line in source:
+            words = line.split()
+            if not words:
+                continue
+            cmd = words[0].lower()
+            try:
+                if cmd in ("q", "quit", "exit"):
+                    if self.dirty:
+                        self.save()
+                    return
+                if cmd == "show":
+                    self.show()
+                elif cmd == "pose":
+                    self.pose()
+                elif cmd == "save":
+                    self.save()
+                elif len(words) == 2 and words[0].isdigit():
+                    sid, arg = int(words[0]), words[1]
+                    if arg.startswith("="):
+                        self.apply(sid, int(arg[1:]))
+                    else:
+                        self.apply(sid, self.cal.offset(sid) + int(arg))
+                else:
+                    self.say("? %r (try '5 +3', '5 =-40', 'show', 'save', 'quit')" % line.strip())
+            except (CommandError, ValueError) as exc:
+                self.say("error: %s" % exc)
+        if self.dirty:
+            self.save()
+
+
+def _stdin_lines():
+    while True:
+        try:
+            yield input("calibrate> ")
+        except EOFError:
+            return
+
+
+def run_servo(args: argparse.Namespace) -> int:
+    from hexapod.drivers.calibration import CalibrationError
+    from hexapod.drivers.muto_board import MutoBoard
+    from hexapod.firmware_py.config import load_robot_config
+    from hexapod.hal import BusError
+    from hexapod.tools.cli import CommandError
+    if not args.servo_action:
+        raise CommandError("calibrate servo: choose an action: pose, show, step, set, "
+                           "interactive, sync")
+    cfg = load_robot_config(args.config)
+    path = args.file or cfg.calibration_path
+    try:
+        board = MutoBoard(cfg, port=args.port)
+    except BusError as exc:
+        raise CommandError(str(exc))
+    try:
+        c = ServoCalibrator(cfg, board, path)
+        a = args.servo_action
+        if a == "pose":
+            c.pose()
+        elif a == "show":
+            c.show()
+        elif a == "step":
+            c.apply(args.servo_id, c.cal.offset(args.servo_id) + args.delta)
+            c.save()
+        elif a == "set":
+            c.apply(args.servo_id, args.units)
+            c.save()
+        elif a == "sync":
+            for sid in SERVO_IDS:
+                c.apply(sid, c.cal.offset(sid))
+            c.save()
+        elif a == "interactive":
+            c.pose()
+            c.show()
+            c.interactive()
+    except (BusError, CalibrationError) as exc:
+        raise CommandError(str(exc))
+    finally:
+        board.close()
+    return 0
+
+
+# --------------------------------------------------------------------------- imu
+
+def run_imu(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from hexapod.drivers.calibration import (CalibrationError, imu_calibration_from_samples,
+                                             load_calibration, save_calibration)
+    from hexapod.drivers.imu_common import make_imu
+    from hexapod.firmware_py.config import load_robot_config
+    from hexapod.hal import ImuError
+    from hexapod.tools.cli import CommandError
+    if not args.seconds > 0:
+        raise CommandError("--seconds must be > 0, got %g" % args.seconds)
+    cfg = load_robot_config(args.config)
+    path = args.file or cfg.calibration_path
+    bus = None
+    if args.emulate:
+        from hexapod.drivers.emulate_imu import GRAVITY, emulated_imu_bus
+        rng = np.random.default_rng(0)
+        tx, ty = math.radians(2.0), math.radians(-1.5)
+        g = GRAVITY * np.array([-math.sin(ty) * math.cos(tx), math.sin(tx),
+                                math.cos(tx) * math.cos(ty)])
+        g = np.array(cfg.imu.chip_to_body).T @ g        # chip frame reading of a level robot
+
+        def motion(t):
+            return (g + rng.normal(0, 0.02, 3), np.array([0.01, -0.004, 0.002])
+                    + rng.normal(0, 0.001, 3), (20.0, 5.0, -40.0))
+        bus = emulated_imu_bus(cfg.imu_hardware.chip, address=cfg.imu_hardware.address,
+                               motion=motion)
+    try:
+        imu = make_imu(cfg, bus=bus)
+        n = max(10, int(args.seconds * cfg.imu.rate_hz))
+        print("keep the robot still on a level surface: %d samples over %.1f s ..."
+              % (n, args.seconds))
+        acc: List[np.ndarray] = []
+        gyr: List[np.ndarray] = []
+        period = 1.0 / cfg.imu.rate_hz
+        t_next = time.monotonic()
+        for k in range(n):
+            s = imu.read_uncalibrated()
+            acc.append(s.accel)
+            gyr.append(s.gyro)
+            if k and k % int(cfg.imu.rate_hz) == 0:
+                print("  %d / %d" % (k, n))
+            t_next += period
+            time.sleep(max(0.0, t_next - time.monotonic()))
+        imu.close()
+        cal = imu_calibration_from_samples(acc, gyr)
+        stored = load_calibration(path).with_imu(cal)
+        save_calibration(path, stored)
+    except (ImuError, CalibrationError) as exc:
+        raise CommandError(str(exc))
+    print("gyro bias %s rad/s, level rx %+.2f deg ry %+.2f deg -> saved %s"
+          % (np.round(cal.gyro_bias, 5).tolist(), math.degrees(cal.level[0]),
+             math.degrees(cal.level[1]), path))
+    return 0
