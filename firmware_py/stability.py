@@ -13,6 +13,12 @@ boundary. With fewer than three stance feet, or feet that do not span an area
 (collinear), there is no support polygon and the margin is ``-inf``
 (``NO_SUPPORT``): callers that serialise it should map it to a sentinel.
 
+``robot_cog(cfg, q)`` is the whole-robot CoG in {c} from the joint angles: the
+body mass at ``mass.cog_offset`` plus each link's mass at its midpoint (the
+same mass model as the simulator). The legs are about half the mass of a Muto,
+so this CoG moves several mm with the swing legs; use it for the margin when
+that precision matters.
+
 Removing the yaw does not change the margin (the xy plane is rotated
 rigidly); it fixes the axes for the posture controller, which shares
 ``gravity_frame_rows``.
@@ -148,3 +154,36 @@ def stability_margin(feet_body, stance, rotation, cog_body=(0.0, 0.0, 0.0)) -> f
     px = a0 * cx + a1 * cy + a2 * cz
     py = b0 * cx + b1 * cy + b2 * cz
     return _margin_list(px, py, _hull_list(pts))
+
+
+def robot_cog(cfg, q) -> np.ndarray:
+    """(3,) whole-robot centre of mass in {c}, m, for joint angles ``q`` (6, 3) rad.
+
+    Point masses: body at ``cfg.mass.cog_offset``, coxa / femur / tibia at the
+    midpoints of their links (closed-form FK, as ``kinematics.legs_fk``).
+    """
+    g, m = cfg.geometry, cfg.mass
+    q = np.asarray(q, float)
+    if q.shape != (6, 3):
+        raise ValueError("q must have shape (6, 3), got %s" % (q.shape,))
+    l1, l2, l3 = g.coxa, g.femur, g.tibia
+    mc, mf, mt = m.coxa, m.femur, m.tibia
+    leg_mass = mc + mf + mt
+    off = m.cog_offset
+    sx, sy, sz = (m.body * float(off[0]), m.body * float(off[1]), m.body * float(off[2]))
+    for leg, (qc, qf, qt) in zip(g.legs, q.tolist()):
+        phi_t = -qf + qt - 0.5 * math.pi
+        cf, sf = math.cos(qf), -math.sin(qf)          # phi_f = -qf
+        r_knee = l1 + l2 * cf
+        z_knee = l2 * sf
+        # mass-weighted radial / vertical sums of the leg, in the leg plane
+        r_sum = mc * 0.5 * l1 + mf * (l1 + 0.5 * l2 * cf) + \
+            mt * (r_knee + 0.5 * l3 * math.cos(phi_t))
+        z_sum = mf * 0.5 * z_knee + mt * (z_knee + 0.5 * l3 * math.sin(phi_t))
+        az = leg.yaw + qc
+        hip = leg.hip
+        sx += leg_mass * float(hip[0]) + r_sum * math.cos(az)
+        sy += leg_mass * float(hip[1]) + r_sum * math.sin(az)
+        sz += leg_mass * float(hip[2]) + z_sum
+    total = m.body + len(g.legs) * leg_mass
+    return np.array([sx / total, sy / total, sz / total])

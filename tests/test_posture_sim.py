@@ -89,3 +89,22 @@ def test_posture_control_reduces_pitch_and_recentres_cog_on_a_roof(robot, contro
     assert comp == pytest.approx(-math.radians(4.5), abs=1e-9)   # used what it was allowed
     assert pitch_on < pitch_off - math.radians(3.5)
     assert off_on < 0.7 * off_off
+
+
+def test_robot_cog_matches_the_simulated_mass_model(robot):
+    from hexapod.firmware_py.stability import robot_cog
+    sim = sim_hal.SimHal(robot, terrain="flat", seed=0, realism=False)
+    rng = np.random.default_rng(5)
+    q0 = K.standing_joint_angles(robot)
+    for k in range(4):
+        q = q0 + (rng.uniform(-0.25, 0.25, (6, 3)) if k else 0.0)
+        sim.servos.write_joint_targets(q, 0.05)
+        sim.step_seconds(0.3)
+        tr = sim.truth
+        q_true = tr.joint_positions()
+        cog_body = tr.body_rotation().T @ (tr.cog() - tr.body_position())
+        assert np.allclose(robot_cog(robot, q_true), cog_body, atol=1e-6)
+    # legs are about half the mass: swinging one tripod forward moves the CoG forward
+    q = q0.copy()
+    q[[0, 2, 4], 0] += np.array([0.3, 0.3, -0.3])      # coxa + = CCW: right legs forward
+    assert robot_cog(robot, q)[1] - robot_cog(robot, q0)[1] > 0.003

@@ -87,3 +87,19 @@ def test_fewer_than_three_stance_feet():
     feet = np.random.default_rng(0).uniform(-0.2, 0.2, (6, 3))
     assert stability_margin(feet, np.array([1, 1, 0, 0, 0, 0], bool), np.eye(3)) == NO_SUPPORT
     assert stability_margin(feet, np.zeros(6, bool), np.eye(3)) == NO_SUPPORT
+
+
+def test_robot_cog_all_zero_pose_by_hand(robot):
+    from hexapod.firmware_py.stability import robot_cog
+    g, m = robot.geometry, robot.mass
+    want = np.asarray(m.cog_offset, float) * m.body
+    for leg in g.legs:
+        u = np.array([math.cos(leg.yaw), math.sin(leg.yaw), 0.0])
+        hip = np.asarray(leg.hip, float)
+        want = want + m.coxa * (hip + 0.5 * g.coxa * u) \
+            + m.femur * (hip + (g.coxa + 0.5 * g.femur) * u) \
+            + m.tibia * (hip + (g.coxa + g.femur) * u + np.array([0, 0, -0.5 * g.tibia]))
+    want /= m.total
+    assert np.allclose(robot_cog(robot, np.zeros((6, 3))), want, atol=1e-12)
+    with pytest.raises(ValueError, match="shape"):
+        robot_cog(robot, np.zeros((6, 2)))
