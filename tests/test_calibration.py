@@ -131,3 +131,81 @@ def test_kill_at_random_times_during_repeated_saves(tmp_path):
         assert p.returncode == -signal.SIGKILL, p.stderr.read().decode()
         p.stderr.close()
         _check(path, allowed)
+
+
+# --------------------------------------------------------------------------- hexapod calibrate
+
+@pytest.fixture
+def board_emu(tmp_path):
+    from hexapod.drivers.emulate_board import BoardEmulator
+    e = BoardEmulator(link=str(tmp_path / "muto")).start()
+    yield e
+    e.stop()
+
+
+def _cli(*argv):
+    from hexapod.tools.cli import main
+    return main(list(argv))
+
+
+def test_calibrate_servo_set_step_writes_board_and_file(board_emu, tmp_path, capsys):
+    path = str(tmp_path / "cal.yaml")
+    port = board_emu.device
+    assert _cli("calibrate", "servo", "--port", port, "--file", path, "set", "5", "-40") == 0
+    assert _cli("calibrate", "servo", "--port", port, "--file", path, "step", "5", "+15") == 0
+    assert _cli("calibrate", "servo", "--port", port, "--file", path, "step", "9", "-3") == 0
+    assert board_emu.offsets[5] == -25 and board_emu.offsets[9] == -3
+    assert load_calibration(path).servo_offsets == {5: -25, 9: -3}
+    assert "verified" in capsys.readouterr().out
+    assert _cli("calibrate", "servo", "--port", port, "--file", path, "set", "5", "600") == 2
+    assert load_calibration(path).servo_offsets[5] == -25
+    board_emu.offsets[9] = 7                      # board and file disagree: show says so
+    assert _cli("calibrate", "servo", "--port", port, "--file", path, "show") == 0
+    out = capsys.readouterr().out
+    assert "differs" in out and out.count("differs") == 1
+
+
+def test_calibrate_servo_refuses_to_save_when_read_back_differs(board_emu, tmp_path, capsys):
+    path = str(tmp_path / "cal.yaml")
+    orig = board_emu._write
+
+    def stuck(fr):                                # the board ignores offset writes
+        if fr.addr != 0x28:
+            orig(fr)
+    board_emu._write = stuck
+    assert _cli("calibrate", "servo", "--port", board_emu.device, "--file", path,
+                "set", "3", "12") == 2
+    assert "reads back 0" in capsys.readouterr().err
+    assert not os.path.exists(path)
+
+
+def test_calibrate_servo_interactive_script(board_emu, tmp_path):
+    from hexapod.drivers.muto_board import MutoBoard
+    from hexapod.firmware_py.config import load_robot_config
+    from hexapod.tools.cmd_calibrate import ServoCalibrator
+    import io
+    cfg = load_robot_config()
+    path = str(tmp_path / "cal.yaml")
+    out = io.StringIO()
+    board = MutoBoard(cfg, port=board_emu.device)
+    c = ServoCalibrator(cfg, board, path, out=out)
+    c.pose()
+    c.interactive(["2 +4", "2 +4", "2 -1", "11 =-30", "nonsense", "19 +1", "quit"])
+    board.close()
+    assert load_calibration(path).servo_offsets == {2: 7, 11: -30}
+    assert board_emu.offsets[2] == 7 and board_emu.offsets[11] == -30
+    assert board_emu.snapshot()["angles"] == {i: 0 for i in range(1, 19)}   # calibration pose
+    assert all(board_emu.snapshot()["torque"].values())
+    text = out.getvalue()
+    assert "servo id must be 1..18" in text and "?" in text
+
+
+def test_calibrate_imu_emulated_saves_bias_and_level(tmp_path):
+    path = str(tmp_path / "cal.yaml")
+    save_calibration(path, Calibration(servo_offsets={4: 2}))
+    assert _cli("calibrate", "imu", "--emulate", "--seconds", "0.1", "--file", path) == 0
+    cal = load_calibration(path)
+    assert cal.servo_offsets == {4: 2}            # servo offsets kept
+    assert cal.imu.gyro_bias == pytest.approx((0.01, -0.004, 0.002), abs=1e-3)
+    import math
+    assert cal.imu.level == pytest.approx((math.radians(2.0), math.radians(-1.5)), abs=0.01)

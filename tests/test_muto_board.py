@@ -278,3 +278,36 @@ def test_inter_frame_gap_writes_frame_by_frame(emu):
     res = MutoServoBus(cfg, board).write_joint_targets(np.zeros((6, 3)), 0.01)
     assert res.bytes_written == 84 and sleeps == [0.001] * 5
     assert emu.wait_frames(6)
+
+
+def test_emulate_board_command_runs_until_interrupted(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    link = str(tmp_path / "muto")
+    p = subprocess.Popen([sys.executable, "-m", "hexapod.tools.cli", "emulate", "board",
+                          "--link", link, "--status-every", "0"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        first = p.stdout.readline()
+        assert "emulator on /dev/pts/" in first and link in first
+        cfg = variant(hardware__board__inter_frame_gap_s=0.0)
+        board = MutoBoard(cfg, port=link)
+        assert board.read_battery_percent() == 90
+        MutoServoBus(cfg, board).write_joint_targets(np.zeros((6, 3)), 0.01)
+        board.close()
+        time.sleep(0.1)
+    finally:
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=10)
+    assert p.returncode == 0, err
+    assert "stopped: 7 frames received" in out
+    assert not os.path.exists(link)
+
+
+def test_bus_benchmark_reports_84_bytes_per_update(robot):
+    from hexapod.tools.bench_bus import run_bus_bench
+    rep = run_bus_bench(robot, updates=50)
+    assert rep["bytes_per_update"] == 84 and rep["frames_per_update"] == 6
+    assert rep["wire_time_ms"] == pytest.approx(7.29, abs=0.01)
+    assert rep["encode_median_us"] > 0
