@@ -192,10 +192,14 @@ def _clamp(v: float, lim: float) -> float:
 
 
 def posture_update(params: PostureParams, state: PostureState, e_x: float, e_y: float,
-                   dt: float) -> Tuple[PostureState, float, float, Dict[str, float]]:
+                   dt: float, allow_growth: bool = True
+                   ) -> Tuple[PostureState, float, float, Dict[str, float]]:
     """One controller step: returns (state, comp_rx, comp_ry, telemetry).
 
     e_x, e_y -- CoG error from ``cog_error``, m; dt -- s since the last step.
+    allow_growth -- False: neither angle may grow in magnitude this step (the
+    caller found the legs at their joint limits; conditional-integration
+    anti-windup against the kinematic limit, which this module cannot see).
     """
     p = params
     valid = math.isfinite(e_x) and math.isfinite(e_y)
@@ -230,6 +234,11 @@ def posture_update(params: PostureParams, state: PostureState, e_x: float, e_y: 
     else:
         ry = state.comp_ry + _clamp(mu_x * dt, step)
         rx = state.comp_rx + _clamp(-mu_y * dt, step)
+    if not allow_growth:
+        if abs(ry) > abs(state.comp_ry):
+            ry = state.comp_ry
+        if abs(rx) > abs(state.comp_rx):
+            rx = state.comp_rx
     sat_y = abs(ry) >= lim          # roll (x error) saturated
     sat_x = abs(rx) >= lim          # pitch (y error) saturated
     ry, rx = _clamp(ry, lim), _clamp(rx, lim)

@@ -258,3 +258,14 @@ def test_ideal_cog_choices(robot, feet):
     c = lifted[~TRIPOD_A].mean(axis=0)                   # the stance tripod's centroid
     assert e_st == pytest.approx(tuple((r @ c)[:2]), abs=1e-12)   # r has no yaw
     assert not np.allclose(e_st, e_nom)                  # the tripod centroid differs
+
+
+def test_growth_can_be_blocked_at_a_kinematic_limit(params):
+    st = P.init_posture(params)
+    for _ in range(50):
+        st, rx, ry, _ = P.posture_update(params, st, 0.01, 0.02, 0.01)
+    assert rx < 0 and ry > 0
+    held, hrx, hry, _ = P.posture_update(params, st, 0.01, 0.02, 0.01, allow_growth=False)
+    assert (hrx, hry) == (rx, ry)                      # would have grown: held
+    back, brx, bry, _ = P.posture_update(params, st, -0.01, -0.02, 0.01, allow_growth=False)
+    assert abs(brx) < abs(rx) and abs(bry) < abs(ry)   # shrinking is still allowed
