@@ -3,8 +3,9 @@ r"""Posture control on slopes: CoG error -> body compensation angles (paper eq. 
 Geometry (why the pivot is on the ground)
 -----------------------------------------
 Standing on a slope with the body parallel to the roof, the CoG (height H
-above the feet, ~94 mm) projects along gravity ~H tan(slope) downhill of the
-footprint centre: ~16 / 31 / 47 mm on 2/12, 4/12, 6/12. Rotating the body about
+above the feet, ~94 mm) projects along gravity downhill of the footprint
+centre: H sin(slope) = 15 / 30 / 42 mm horizontally on 2/12, 4/12, 6/12
+(H tan(slope) = 16 / 31 / 47 mm measured along the roof). Rotating the body about
 its own centre levels it but does not move the CoG relative to the feet.
 Rotating it about a point on the ground under the body (``pivot: ground``: the
 centroid of the footprint at foot height, ``posture_pivot``) both levels the
@@ -45,12 +46,13 @@ Law
 * ``positional`` (eq. 11-12 literally): ``mu = Kp e + Kd de``. On a constant
   slope this is proportional control of a plant with gain ~ -H per rad:
   the steady-state error is e0 / (1 + K_SI H Kp) -- about 55 % of the slope
-  effect remains with Kp = 0.5, 75 % with the fuzzy x gains.
+  effect remains with Kp = 0.5, 75-92 % with the fuzzy x gains (0.2-0.05).
 * ``incremental`` (default): ``d(mu)/dt = Kp e + Kd de``, i.e. the velocity
   form of the same PD (Kp acts as an integral gain, Kd as a proportional one).
   It drives the steady-state error on a slope to zero; with the paper's gains the
-  closed-loop time constant is (1 + K_SI H Kd) / (K_SI H Kp) ~ 1.5 s (baseline
-  pitch) .. 3-12 s (fuzzy lateral). A careful engineer wants zero error on a
+  closed-loop time constant is (1 + K_SI H Kd) / (K_SI H Kp): ~1.5 s for the
+  baseline, ~1.5-4 s for the fuzzy pitch gains and ~4-13 s for the (small)
+  fuzzy lateral gains of table 2. A careful engineer wants zero error on a
   roof, so this is the default; ``positional`` is kept for the comparison.
 
   Caution, found while testing: the plant (body tilt -> CoG error) is static,
