@@ -98,7 +98,7 @@ loop:
   # State machine (firmware_py/controller.py).
   stand_joint_speed_dps: 60   # joint speed limit while standing up / sitting down
   sit_ride_height_mm: 30      # body height when sat (the body box rests on the ground)
-  crouch_drop_mm: 20          # body lowered by a supervisor "crouch"
+  crouch_drop_mm: 10          # body lowered by a supervisor "crouch" (femur limit: <= ~15)
   calibration_timeout_s: 10   # arming gives up if the IMU does not calibrate/converge
   command_ttl_s: 0.5          # a walk command without its own ttl expires after this
 

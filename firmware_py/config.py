@@ -101,7 +101,7 @@ SCHEMA = Map({
         # state machine (firmware_py/controller.py)
         "stand_joint_speed_dps": (Num(gt=0, hi=1000), 60.0),
         "sit_ride_height_mm": (Num(gt=0, hi=500), 30.0),
-        "crouch_drop_mm": (Num(lo=0, hi=200), 20.0),
+        "crouch_drop_mm": (Num(lo=0, hi=200), 10.0),
         "calibration_timeout_s": (Num(gt=0, hi=600), 10.0),
         "command_ttl_s": (Num(gt=0, hi=60), 0.5),
     }),
@@ -284,7 +284,7 @@ class LoopConfig:
     """State machine settings (firmware_py/controller.py); SI units."""
     stand_joint_speed: float = math.radians(60.0)   # rad/s, stand-up / sit-down ramps
     sit_ride_height: float = 0.030    # m, body height when sat
-    crouch_drop: float = 0.020        # m, body lowered by a crouch decision
+    crouch_drop: float = 0.010        # m, body lowered by a crouch decision
     calibration_timeout: float = 10.0  # s
     command_ttl: float = 0.5          # s, default lifetime of a command
 

@@ -88,7 +88,60 @@ class ControllerParams:
         self.cal_timeout = cfg.loop.calibration_timeout
         self.ttl = cfg.loop.command_ttl
         self.crouch_drop = cfg.loop.crouch_drop
+        self._boxes: Dict[Any, Tuple[float, float, float, float]] = {}
         self.gp = self.gait_params(cfg.gait.failed_leg)
+        self.comp_box(self.gp)
+
+    def comp_box(self, gp: gait.GaitParams) -> Tuple[float, float, float, float]:
+        """(rx_lo, rx_hi, ry_lo, ry_hi), rad: compensation angles the legs can follow.
+
+        The posture compensation must leave every working leg room to lift its
+        foot ``h`` above its neutral foothold (the femur limit is close at the
+        standing pose; without this the swing feet drag on a slope). Found once
+        per gait by bisection along each axis, then shrunk until the four
+        corners are feasible too; cached.
+        """
+        key = (gp.failed_leg, gp.height)
+        box = self._boxes.get(key)
+        if box is not None:
+            return box
+        lifted = gp.neutral.copy()
+        lifted[:, 2] += gp.height
+        work = np.ones(6, bool)
+        if gp.failed_leg >= 0:
+            work[gp.failed_leg] = False
+        pivot = posture.posture_pivot(self.pp, gp.neutral)
+        lim = self.pp.max_compensation
+
+        def ok(rx: float, ry: float) -> bool:
+            r = kinematics.legs_ik(self.cfg, kinematics.body_pose_feet(lifted, rx=rx, ry=ry,
+                                                                      pivot=pivot))
+            return bool((r.reachable & r.in_limits)[work].all())
+
+        if not ok(0.0, 0.0):
+            box = (0.0, 0.0, 0.0, 0.0)
+        else:
+            edges = []
+            for axis, sign in ((0, -1.0), (0, 1.0), (1, -1.0), (1, 1.0)):
+                lo, hi = 0.0, lim
+                if ok(*((sign * hi, 0.0) if axis == 0 else (0.0, sign * hi))):
+                    edges.append(sign * hi)
+                    continue
+                for _ in range(12):
+                    mid = 0.5 * (lo + hi)
+                    if ok(*((sign * mid, 0.0) if axis == 0 else (0.0, sign * mid))):
+                        lo = mid
+                    else:
+                        hi = mid
+                edges.append(sign * lo)
+            rx_lo, rx_hi, ry_lo, ry_hi = edges
+            for _ in range(30):
+                if all(ok(a, b) for a in (rx_lo, rx_hi) for b in (ry_lo, ry_hi)):
+                    break
+                rx_lo, rx_hi, ry_lo, ry_hi = (0.9 * rx_lo, 0.9 * rx_hi, 0.9 * ry_lo, 0.9 * ry_hi)
+            box = (rx_lo, rx_hi, ry_lo, ry_hi)
+        self._boxes[key] = box
+        return box
 
     def gait_params(self, failed_leg: int) -> gait.GaitParams:
         kind = "five_leg" if failed_leg >= 0 else self.gait_kind
@@ -337,6 +390,14 @@ def _pose(s: ControllerState, feet: np.ndarray, stance: np.ndarray, R: np.ndarra
                                      s.pivot)
         s.post, s.comp_rx, s.comp_ry, _ = posture.posture_update(p.pp, s.post, e_x, e_y, dt)
     trans = (0.0, 0.0, -s.crouch)
+    # Joint-limit box of the compensation (see ControllerParams.comp_box): every
+    # working leg keeps room to lift its foot h above the neutral foothold.
+    rx_lo, rx_hi, ry_lo, ry_hi = p.comp_box(s.gp)
+    crx = min(rx_hi, max(rx_lo, s.comp_rx))
+    cry = min(ry_hi, max(ry_lo, s.comp_ry))
+    if crx != s.comp_rx or cry != s.comp_ry:
+        s.comp_rx, s.comp_ry = crx, cry
+        s.post = s.post._replace(comp_rx=crx, comp_ry=cry)
     if s.comp_rx != 0.0 or s.comp_ry != 0.0 or s.crouch != 0.0:
         feet_cmd = kinematics.body_pose_feet(feet, trans, rx=s.comp_rx, ry=s.comp_ry,
                                              pivot=s.pivot)
@@ -344,46 +405,28 @@ def _pose(s: ControllerState, feet: np.ndarray, stance: np.ndarray, R: np.ndarra
         feet_cmd = feet
     ik = kinematics.legs_ik(p.cfg, feet_cmd)
     ok = ik.reachable & ik.in_limits
-    if s.comp_rx != 0.0 or s.comp_ry != 0.0:
-        # The compensation must leave every supporting leg within its joints, and
-        # every working leg room to lift its foot h above the neutral foothold
-        # (else the swing feet drag: the femur limit is close at the standing
-        # pose). If it does not, back it off (bisection on a common scale) to the
-        # largest feasible one and write that into the posture state (no wind-up).
-        lifted = s.gp.neutral.copy()
-        lifted[:, 2] += s.gp.height
-        work = np.ones(6, bool)
-        if s.gp.failed_leg >= 0:
-            work[s.gp.failed_leg] = False
-
-        def feasible(k: float, fk: Optional[np.ndarray] = None):
-            if fk is None:
-                fk = kinematics.body_pose_feet(feet, trans, rx=k * crx, ry=k * cry,
-                                               pivot=s.pivot)
+    if (s.comp_rx != 0.0 or s.comp_ry != 0.0) and not ok[stance].all():
+        # A supporting leg cannot follow the compensation (rare inside the box):
+        # back it off by bisection on a common scale, write it into the posture state.
+        crx, cry = s.comp_rx, s.comp_ry
+        lo, hi = 0.0, 1.0
+        best = None
+        for _ in range(BACKOFF_ITERATIONS):
+            k = 0.5 * (lo + hi)
+            fk = kinematics.body_pose_feet(feet, trans, rx=k * crx, ry=k * cry, pivot=s.pivot)
             ik_k = kinematics.legs_ik(p.cfg, fk)
             ok_k = ik_k.reachable & ik_k.in_limits
-            lk = kinematics.legs_ik(p.cfg, kinematics.body_pose_feet(
-                lifted, trans, rx=k * crx, ry=k * cry, pivot=s.pivot))
-            good = bool(ok_k[stance].all()) and bool((lk.reachable & lk.in_limits)[work].all())
-            return good, (fk, ik_k, ok_k)
-
-        crx, cry = s.comp_rx, s.comp_ry
-        good, _ = feasible(1.0, feet_cmd)
-        if not good:
-            lo, hi = 0.0, 1.0
-            best = None
-            for _ in range(BACKOFF_ITERATIONS):
-                k = 0.5 * (lo + hi)
-                good_k, res = feasible(k)
-                if good_k:
-                    lo, best = k, res
-                else:
-                    hi = k
-            if best is None:
-                best = feasible(0.0)[1]
-            feet_cmd, ik, ok = best
-            s.comp_rx, s.comp_ry = lo * crx, lo * cry
-            s.post = s.post._replace(comp_rx=s.comp_rx, comp_ry=s.comp_ry)
+            if ok_k[stance].all():
+                lo, best = k, (fk, ik_k, ok_k)
+            else:
+                hi = k
+        if best is None:
+            fk = kinematics.body_pose_feet(feet, trans, pivot=s.pivot)
+            ik_k = kinematics.legs_ik(p.cfg, fk)
+            best = (fk, ik_k, ik_k.reachable & ik_k.in_limits)
+        feet_cmd, ik, ok = best
+        s.comp_rx, s.comp_ry = lo * crx, lo * cry
+        s.post = s.post._replace(comp_rx=s.comp_rx, comp_ry=s.comp_ry)
     # A swing foot clamped at a joint limit only rises less; the fault that
     # matters is a supporting leg that cannot hold its foothold.
     ik_ok = bool(ok[stance].all())
