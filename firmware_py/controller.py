@@ -314,6 +314,7 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
             s.q_cmd = np.array(sample.joints, float)
         targets = s.q_cmd
         s.cal_t += dt
+        att = s.att                       # a request this tick may have restarted it
         if att.calibrated and att.converged and not att.calibrating:
             s.mode = STANDING_UP
             _start_ramp(s, s.q_cmd, p.q_stand)
@@ -374,7 +375,9 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
         "phase": gs.phase, "gait_active": gs.active, "stance": s.stance.copy(),
         "twist": (gs.vx, gs.vy, gs.wz), "comp_rx": s.comp_rx, "comp_ry": s.comp_ry,
         "crouch": s.crouch, "margin": margin, "ik_ok": ik_ok, "pitch": rx, "roll": ry,
-        "action": dec.name, "faults": dec.faults, "failed_leg": s.gp.failed_leg,
+        "action": dec.name,
+        "faults": dec.faults if len(s.sup.latched) == len(dec.latched)
+        else tuple(sorted(set(dec.faults) | set(s.sup.latched))), "failed_leg": s.gp.failed_leg,
         "calibrated": att.calibrated, "converged": att.converged,
     }
     return s, targets, record

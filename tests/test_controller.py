@@ -1,0 +1,173 @@
+"""Controller tick: state machine, stand-up ramp without jumps, command expiry, faults,
+five-leg switch, determinism."""
+import math
+
+import numpy as np
+import pytest
+
+from hexapod.firmware_py import controller as ctl
+from hexapod.firmware_py.commands import Command
+from hexapod.hal.types import ImuSample
+
+G = 9.80665
+LEVEL = ImuSample(t=0.0, accel=np.array([0.0, 0.0, G]), gyro=np.zeros(3))
+
+
+class Driver:
+    def __init__(self, cfg, joints=None, **kw):
+        self.s = ctl.init_controller(cfg, **kw)
+        self.dt = cfg.dt
+        self.t = 0.0
+        self.joints = joints
+        self.recs = []
+        self.targets = []
+
+    def tick(self, cmd=None, imu=LEVEL, n=1, bus_ok=True):
+        for _ in range(n):
+            self.t += self.dt
+            smp = ctl.Sample(t=self.t, imu=imu, bus_ok=bus_ok, joints=self.joints, voltage=8.0)
+            self.s, q, rec = ctl.step(self.s, smp, cmd, self.dt)
+            assert q.shape == (6, 3) and np.all(np.isfinite(q))
+            self.recs.append(rec)
+            self.targets.append(q.copy())
+            cmd = None if cmd is not None and cmd.mode is not None else cmd
+        return self.recs[-1]
+
+    def until(self, state, cmd=None, limit=2000):
+        for _ in range(limit):
+            rec = self.tick(cmd)
+            cmd = None if cmd is not None and cmd.mode is not None else cmd
+            if rec["state"] == state:
+                return rec
+        raise AssertionError("never reached %s (at %s, faults %s)"
+                             % (state, self.recs[-1]["state"], self.recs[-1]["faults"]))
+
+
+def test_full_state_machine(robot):
+    d = Driver(robot)
+    rec = d.tick()
+    assert rec["state"] == "disarmed" and not rec["torque"]
+    assert d.tick(Command(mode="arm", t=d.t))["state"] == "calibrating"
+    d.until("standing_up")
+    assert d.recs[-2]["calibrated"] or d.recs[-1]["calibrated"]
+    d.until("ready")
+    walk = Command(vy=0.1, t=d.t, ttl=100.0)
+    d.tick(walk)
+    assert d.recs[-1]["state"] == "walking"
+    d.tick(walk, n=200)
+    assert d.recs[-1]["state"] == "walking" and d.recs[-1]["twist"][1] > 0.05
+    d.until("ready", Command(t=d.t))
+    assert d.s.gs.active is False
+    d.tick(Command(mode="sit", t=d.t))
+    assert d.recs[-1]["state"] == "sitting"
+    d.until("disarmed")
+    assert not d.recs[-1]["torque"]
+    assert np.allclose(d.targets[-1], d.s.params.q_sit, atol=1e-9)
+    seq = [r["state"] for r in d.recs]
+    order = [x for i, x in enumerate(seq) if i == 0 or seq[i - 1] != x]
+    assert order == ["disarmed", "calibrating", "standing_up", "ready", "walking", "ready",
+                     "sitting", "disarmed"]
+
+
+def test_stand_up_ramps_from_the_read_back_pose_without_a_jump(robot):
+    sit = np.tile([0.0, math.radians(-40), math.radians(30)], (6, 1))
+    d = Driver(robot, joints=sit)
+    d.tick(Command(mode="arm", t=d.t))
+    d.until("standing_up")
+    k0 = len(d.targets) - 1
+    d.joints = None
+    d.until("ready")
+    q = np.array(d.targets[k0 - 1:])
+    assert np.allclose(q[0], sit)                      # starts where the legs are
+    step = np.abs(np.diff(q, axis=0)).max()
+    assert step <= robot.loop.stand_joint_speed * robot.dt * 1.0001
+    assert np.allclose(d.targets[k0 + len(q) - 2], d.s.params.q_stand, atol=1e-9)
+
+
+def test_walk_command_expires(robot):
+    d = Driver(robot)
+    d.tick(Command(mode="arm", t=d.t))
+    d.until("ready")
+    d.tick(Command(vy=0.1, t=d.t, ttl=0.5))
+    d.tick(None, n=30)
+    assert d.recs[-1]["state"] == "walking"
+    d.until("ready", None, limit=400)                 # nobody re-sent: it stops by itself
+    expired = [r for r in d.recs if "command_timeout" in r["faults"]]
+    assert expired and d.s.gs.active is False
+
+
+def test_disarm_is_immediate_and_arming_refused_with_a_latched_fault(robot):
+    d = Driver(robot)
+    d.tick(Command(mode="arm", t=d.t))
+    d.until("ready")
+    d.tick(Command(vy=0.1, t=d.t, ttl=10.0), n=20)
+    rec = d.tick(Command(mode="disarm", t=d.t))
+    assert rec["state"] == "disarmed" and not rec["torque"]
+    d.s.sup.latch("bus", "test")
+    d.tick(Command(mode="arm", t=d.t))
+    assert d.recs[-1]["state"] == "disarmed"
+    d.tick(Command(mode="reset", t=d.t))
+    d.tick(Command(mode="arm", t=d.t))
+    assert d.recs[-1]["state"] == "calibrating"
+
+
+def test_imu_loss_sits_the_robot_down(robot):
+    d = Driver(robot)
+    d.tick(Command(mode="arm", t=d.t))
+    d.until("ready")
+    d.tick(Command(vy=0.1, t=d.t, ttl=10.0), n=50)
+    for _ in range(robot.supervisor.imu_fault_ticks):
+        d.tick(None, imu=None)
+    assert d.recs[-1]["state"] == "sitting" and "imu" in d.recs[-1]["faults"]
+    d.until("disarmed", None, limit=1500)
+
+
+def test_calibration_times_out_when_the_robot_is_not_still(robot):
+    d = Driver(robot)
+    d.tick(Command(mode="arm", t=d.t))
+    rng = np.random.default_rng(1)
+    for _ in range(int((robot.loop.calibration_timeout + 1) / robot.dt)):
+        shaky = ImuSample(t=d.t, accel=np.array([0.0, 0.0, G]) + rng.normal(0, 2.0, 3),
+                          gyro=rng.normal(0, 0.3, 3))
+        d.tick(None, imu=shaky)
+        if d.recs[-1]["state"] != "calibrating":
+            break
+    assert d.recs[-1]["state"] == "disarmed" and "calibration" in d.recs[-1]["faults"]
+
+
+def test_fail_leg_switches_to_the_five_leg_gait(robot):
+    d = Driver(robot)
+    d.tick(Command(mode="arm", t=d.t))
+    d.until("ready")
+    d.tick(Command(mode="fail_leg", leg=1, t=d.t))
+    d.until("five_leg_transition")
+    d.until("ready")
+    assert d.s.gp.kind == "five_leg" and d.s.gp.failed_leg == 1
+    walk = Command(vy=0.06, t=d.t, ttl=100.0)
+    d.tick(walk, n=300)
+    recs = d.recs[-300:]
+    assert all(not r["stance"][1] for r in recs)
+    assert all(r["stance"].sum() >= 4 for r in recs)
+    assert min(r["margin"] for r in recs) > 0.01
+    q = np.array(d.targets[-400:])
+    assert np.abs(np.diff(q, axis=0)).max() < 0.1       # no jump through the transition
+
+
+def test_step_is_deterministic(robot):
+    runs = []
+    for _ in range(2):
+        d = Driver(robot)
+        d.tick(Command(mode="arm", t=d.t))
+        d.until("ready")
+        tilt = ImuSample(t=0.0, accel=np.array([0.0, G * 0.2, G * 0.98]), gyro=np.zeros(3))
+        d.tick(Command(vy=0.1, t=d.t, ttl=100.0), imu=tilt, n=150)
+        runs.append(np.array(d.targets))
+    assert np.array_equal(runs[0], runs[1])
+
+
+def test_record_has_the_telemetry(robot):
+    d = Driver(robot)
+    rec = d.tick()
+    for key in ("state", "phase", "stance", "comp_rx", "comp_ry", "margin", "ik_ok", "pitch",
+                "roll", "faults", "action", "torque"):
+        assert key in rec
