@@ -311,3 +311,44 @@ def test_bus_benchmark_reports_84_bytes_per_update(robot):
     assert rep["bytes_per_update"] == 84 and rep["frames_per_update"] == 6
     assert rep["wire_time_ms"] == pytest.approx(7.29, abs=0.01)
     assert rep["encode_median_us"] > 0
+
+
+def test_hardware_hal_dry_run_on_emulators(cfg):
+    from hexapod.drivers.calibration import Calibration
+    from hexapod.drivers.hardware import check_board_offsets, open_hardware_hal
+    from hexapod.hal import Hal
+    hal = open_hardware_hal(cfg, calibration=Calibration(servo_offsets={3: 5}), emulate=True)
+    try:
+        assert isinstance(hal, Hal)
+        q = np.tile(cfg.standing_pose, (6, 1))
+        assert hal.servos.write_joint_targets(q, cfg.dt).bytes_written == 84
+        assert np.allclose(hal.servos.read_joint_positions(), np.radians(np.round(np.degrees(q))))
+        s = hal.imu.read()
+        assert s.accel[2] == pytest.approx(9.80665, abs=0.01)
+        assert hal.battery.voltage() == pytest.approx(0.9 * 8.4)
+        t0 = hal.clock.now()
+        hal.clock.sleep_until(t0 + 0.01)
+        assert hal.clock.now() >= t0 + 0.01
+        emu = hal.servos.emulators[0]
+        assert check_board_offsets(hal.servos.board, Calibration(servo_offsets={3: 5})) == {3: (0, 5)}
+        emu.offsets[3] = 5
+        assert check_board_offsets(hal.servos.board, Calibration(servo_offsets={3: 5})) == {}
+    finally:
+        hal.close()
+    assert not emu.plugged and emu.snapshot()["mode"] == "stop"   # close sent the stop frame
+
+
+def test_monotonic_clock_sleeps_to_absolute_deadline():
+    from hexapod.drivers.hardware import MonotonicClock
+    t = [5.0]
+    slept = []
+
+    def sleep(d):
+        slept.append(d)
+        t[0] += d * 0.6 + 1e-4     # the OS wakes us early: sleep again for the rest
+    c = MonotonicClock(now=lambda: t[0], sleep=sleep)
+    c.sleep_until(6.0)
+    assert t[0] >= 6.0 - 1e-9 and len(slept) > 1
+    n = len(slept)
+    c.sleep_until(1.0)             # past deadline: returns at once
+    assert len(slept) == n

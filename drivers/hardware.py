@@ -1,0 +1,94 @@
+"""The real-hardware HAL bundle: wall clock, Muto board servo bus + battery, I2C IMU.
+
+``open_hardware_hal(cfg)`` is what the composition root (``hexapod run
+--hardware``) calls. ``emulate=True`` runs the very same driver stack against
+the emulators (the pty baseboard and the I2C register model), for a dry run on
+a workstation; the emulators are stopped by ``Hal.close()`` (via the servo
+bus's ``close``).
+
+Calibration comes from ``cfg.calibration_path`` (missing file: not
+calibrated). In "board" offset mode the board applies its stored 0x28
+offsets; ``check_board_offsets`` compares them with the file so a replaced or
+reset board is noticed before standing up.
+"""
+import time
+from typing import Any, Callable, Dict, List, Optional
+
+import numpy as np
+
+from hexapod.hal.interfaces import Clock, Hal
+
+from .calibration import Calibration, load_calibration
+from .imu_common import make_imu
+from .muto_board import MutoBattery, MutoBoard, MutoServoBus
+
+
+class MonotonicClock(Clock):
+    """``time.monotonic`` and a sleep to an absolute deadline."""
+
+    def __init__(self, now: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep):
+        self._now, self._sleep = now, sleep
+
+    def now(self) -> float:
+        return self._now()
+
+    def sleep_until(self, deadline: float) -> None:
+        while True:
+            left = deadline - self._now()
+            if left <= 0:
+                return
+            self._sleep(left)
+
+
+class _EmulatedServoBus(MutoServoBus):
+    """A servo bus that also stops its emulators on close."""
+
+    emulators: List[Any] = []
+
+    def close(self) -> None:
+        try:
+            super().close()
+        finally:
+            for e in self.emulators:
+                e.stop()
+
+
+def open_hardware_hal(cfg, port: Optional[str] = None, calibration: Optional[Calibration] = None,
+                      emulate: bool = False, safe_pose: Optional[np.ndarray] = None) -> Hal:
+    """Open the board and the IMU; raises ``BusError`` / ``ImuError`` with the reason."""
+    cal = calibration if calibration is not None else load_calibration(cfg.calibration_path)
+    clock = MonotonicClock()
+    imu_bus = None
+    emulators: List[Any] = []
+    if emulate:
+        from .emulate_board import BoardEmulator
+        from .emulate_imu import emulated_imu_bus
+        emu = BoardEmulator().start()
+        emulators.append(emu)
+        port = emu.device
+        imu_bus = emulated_imu_bus(cfg.imu_hardware.chip, address=cfg.imu_hardware.address)
+    board = MutoBoard(cfg, port=port)
+    try:
+        if emulate:
+            servos: MutoServoBus = _EmulatedServoBus(cfg, board, cal, safe_pose=safe_pose)
+            servos.emulators = emulators
+        else:
+            servos = MutoServoBus(cfg, board, cal, safe_pose=safe_pose)
+        imu = make_imu(cfg, bus=imu_bus, calibration=cal.imu)
+    except Exception:
+        board.close()
+        for e in emulators:
+            e.stop()
+        raise
+    return Hal(clock=clock, servos=servos, imu=imu, battery=MutoBattery(board))
+
+
+def check_board_offsets(board: MutoBoard, cal: Calibration) -> Dict[int, Any]:
+    """Servo ids whose board offset (0x70) differs from the file: {id: (board, file)}."""
+    bad: Dict[int, Any] = {}
+    for sid in range(1, 19):
+        b = board.read_offset(sid)
+        if b != cal.offset(sid):
+            bad[sid] = (b, cal.offset(sid))
+    return bad
