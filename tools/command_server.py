@@ -1,0 +1,118 @@
+"""Operator commands over UDP (JSON datagrams), for the onboard service.
+
+A datagram is one JSON object, e.g. ``{"vy": 0.08}`` (walk forward at 8 cm/s),
+``{"mode": "arm"}``, ``{"mode": "sit"}``, ``{"mode": "disarm"}``,
+``{"vx": 0, "vy": 0.05, "yaw_rate": 0.1, "ttl": 0.5}``. Keys: ``vx``, ``vy``
+(m/s), ``yaw_rate`` (rad/s), ``mode``, ``ttl`` (s), ``leg``.
+
+Safety: a walk command never outlives its source. Each datagram becomes a
+``Command`` stamped with the HAL clock time it was *received*; the controller
+drops its twist once ``ttl`` (default ``cfg.loop.command_ttl``) has passed, so
+a joystick must keep sending (10-50 Hz). ``CommandReceiver.poll`` never blocks
+the control loop: it drains what the socket holds and returns the newest
+command, or None. Malformed datagrams are counted and answered with an error
+reply to the sender, never acted on.
+
+By default the socket binds to 127.0.0.1 only; bind to another address only on
+a trusted network (there is no authentication).
+"""
+import json
+import socket
+from typing import Any, Dict, Optional, Tuple
+
+from hexapod.firmware_py.commands import Command
+
+DEFAULT_PORT = 47800
+_KEYS = ("vx", "vy", "yaw_rate", "mode", "ttl", "leg")
+
+
+def parse_command(data: bytes, t: float) -> Command:
+    """One datagram -> Command stamped at ``t``; ValueError with a clear message if bad."""
+    try:
+        obj = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError):
+        raise ValueError("not a JSON object: %r" % (data[:60],)) from None
+    if not isinstance(obj, dict):
+        raise ValueError("expected a JSON object, got %s" % type(obj).__name__)
+    unknown = sorted(set(obj) - set(_KEYS))
+    if unknown:
+        raise ValueError("unknown key(s) %s (known: %s)" % (", ".join(unknown), ", ".join(_KEYS)))
+    kw = {}  # type: Dict[str, Any]
+    for key in ("vx", "vy", "yaw_rate", "ttl"):
+        if key in obj and obj[key] is not None:
+            v = obj[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError("%s must be a number, got %r" % (key, v))
+            kw[key] = float(v)
+    if "leg" in obj:
+        if isinstance(obj["leg"], bool) or not isinstance(obj["leg"], int):
+            raise ValueError("leg must be an integer 0..5, got %r" % (obj["leg"],))
+        kw["leg"] = obj["leg"]
+    if obj.get("mode") is not None:
+        kw["mode"] = str(obj["mode"])
+    return Command(t=t, **kw)   # Command validates modes, finiteness, ttl
+
+
+class CommandReceiver:
+    """Non-blocking UDP command source for ``firmware_py.loop.run``."""
+
+    def __init__(self, clock, host: str = "127.0.0.1", port: int = DEFAULT_PORT):
+        self.clock = clock
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # No SO_REUSEADDR: a second controller must not share (and steal) the port.
+        try:
+            self.sock.bind((host, port))
+        except OSError as exc:
+            self.sock.close()
+            raise OSError("cannot listen for commands on %s:%d: %s (is another controller "
+                          "running?)" % (host, port, exc.strerror)) from None
+        self.sock.setblocking(False)
+        self.address = self.sock.getsockname()   # type: Tuple[str, int]
+        self.received = 0
+        self.rejected = 0
+        self.last_error = None  # type: Optional[str]
+
+    def poll(self, _t_since_ready: float = 0.0) -> Optional[Command]:
+        """Newest valid command received since the last call, or None."""
+        newest = None
+        while True:
+            try:
+                data, sender = self.sock.recvfrom(4096)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                break
+            try:
+                newest = parse_command(data, self.clock.now())
+                self.received += 1
+            except ValueError as exc:
+                self.rejected += 1
+                self.last_error = str(exc)
+                try:
+                    self.sock.sendto(json.dumps({"error": str(exc)}).encode(), sender)
+                except OSError:
+                    pass
+        return newest
+
+    __call__ = poll
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def send_command(obj: Dict[str, Any], host: str = "127.0.0.1", port: int = DEFAULT_PORT,
+                 wait_reply: float = 0.0) -> Optional[Dict[str, Any]]:
+    """Send one command datagram; optionally wait for an error reply (None = none came)."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.sendto(json.dumps(obj).encode("utf-8"), (host, port))
+        if wait_reply > 0:
+            sock.settimeout(wait_reply)
+            try:
+                data, _ = sock.recvfrom(4096)
+                return json.loads(data.decode("utf-8"))
+            except socket.timeout:
+                return None
+        return None
+    finally:
+        sock.close()
