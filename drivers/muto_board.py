@@ -78,11 +78,20 @@ class JointCodec:
         self.offset_mode = getattr(cfg.board, "offset_mode", "board")
         self.offset_unit_deg = float(getattr(cfg.board, "offset_unit_deg", 0.088))
         self.set_calibration(calibration)
+        self._k = self.sign * (180.0 / math.pi)          # model rad -> servo deg
+        self._inv_k = 1.0 / self._k
+        self._integer_range = self.cmd_lo == int(self.cmd_lo) and self.cmd_hi == int(self.cmd_hi)
         flat = sorted(int(i) for i in self.ids.ravel())
         self.leg_frames = flat == list(range(1, 19))
         # board leg (0..5) and slot (0..2) of every model joint
         self.board_leg = (self.ids - 1) // 3
         self.board_slot = (self.ids - 1) % 3
+        # flat model index of the joint in board leg b, slot k: position 3 b + k
+        self._perm = [0] * 18
+        if self.leg_frames:
+            for leg in range(6):
+                for j in range(3):
+                    self._perm[int(self.ids[leg, j]) - 1] = leg * 3 + j
 
     def set_calibration(self, calibration: Optional[Calibration]) -> None:
         self.host_offset_deg = np.zeros((6, 3))
@@ -100,25 +109,27 @@ class JointCodec:
     def model_to_command(self, q: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """(6, 3) rad -> (integer servo degrees (6, 3), clamped (6, 3) bool)."""
         q = np.asarray(q, dtype=float)
-        if q.shape != (6, 3) or not np.all(np.isfinite(q)):
+        if q.shape != (6, 3) or not np.isfinite(q).all():
             raise ValueError("joint targets must be a finite (6, 3) array of radians, got %r"
                              % (q,))
-        qc = np.clip(q, self.lim_lo, self.lim_hi)
+        qc = np.minimum(np.maximum(q, self.lim_lo), self.lim_hi)
         clamped = qc != q
         off = self.zero_deg + self.host_offset_deg
-        deg = self.sign * np.degrees(qc) + off
-        degc = np.clip(deg, self.cmd_lo, self.cmd_hi)
+        deg = qc * self._k + off
+        degc = np.minimum(np.maximum(deg, self.cmd_lo), self.cmd_hi)
         clamped |= degc != deg
-        cmd = round_half_away(degc)
-        # rounding must not step outside the command range or a joint limit
-        cmd = np.where(cmd > self.cmd_hi, cmd - 1, cmd)
-        cmd = np.where(cmd < self.cmd_lo, cmd + 1, cmd)
-        back = np.radians((cmd - off) / self.sign)
-        eps = 1e-9
-        over = back > self.lim_hi + eps
-        under = back < self.lim_lo - eps
-        cmd = np.where(over, cmd - self.sign, cmd)
-        cmd = np.where(under, cmd + self.sign, cmd)
+        cmd = np.copysign(np.floor(np.abs(degc) + 0.5), degc)     # round half away from zero
+        if not self._integer_range:
+            # rounding must not step outside a fractional command range
+            cmd = np.where(cmd > self.cmd_hi, cmd - 1, cmd)
+            cmd = np.where(cmd < self.cmd_lo, cmd + 1, cmd)
+        back = (cmd - off) * self._inv_k
+        over = back > self.lim_hi + 1e-9
+        under = back < self.lim_lo - 1e-9
+        if over.any() or under.any():
+            # rounding stepped past a joint limit (fractional zero/offset): one degree back in
+            cmd = np.where(over, cmd - self.sign, cmd)
+            cmd = np.where(under, cmd + self.sign, cmd)
         return cmd.astype(int), clamped
 
     def command_to_model(self, cmd_deg: np.ndarray) -> np.ndarray:
@@ -134,12 +145,19 @@ class JointCodec:
 
     def encode_degrees(self, cmd: np.ndarray, time_units: int) -> bytes:
         if self.leg_frames:
-            slots = [[0, 0, 0] for _ in range(6)]
-            for leg in range(6):
-                for j in range(3):
-                    slots[self.board_leg[leg, j]][self.board_slot[leg, j]] = int(cmd[leg, j])
-            return b"".join(P.leg_frame(b + 1, a[0], a[1], a[2], time_units)
-                            for b, a in enumerate(slots))
+            # Fast path of P.leg_frame (same bytes, tested): angles are already within
+            # the int8 command range, so only the byte packing and checksum remain.
+            flat = cmd.ravel().tolist()
+            a = [flat[i] & 0xFF for i in self._perm]
+            th, tl = (time_units >> 8) & 0xFF, time_units & 0xFF
+            base = P.LEG_FRAME_LEN + P.INS_WRITE + P.ADDR_LEG + th + tl
+            out = bytearray()
+            for b in range(6):
+                c, f, t = a[3 * b], a[3 * b + 1], a[3 * b + 2]
+                chk = 255 - ((base + b + 1 + c + f + t) & 0xFF)
+                out += bytes((0x55, 0x00, P.LEG_FRAME_LEN, P.INS_WRITE, P.ADDR_LEG, b + 1,
+                              c, f, t, th, tl, chk, 0x00, 0xAA))
+            return bytes(out)
         return b"".join(P.servo_frame(int(self.ids[leg, j]), int(cmd[leg, j]), time_units)
                         for leg in range(6) for j in range(3))
 

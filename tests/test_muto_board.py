@@ -352,3 +352,17 @@ def test_monotonic_clock_sleeps_to_absolute_deadline():
     n = len(slept)
     c.sleep_until(1.0)             # past deadline: returns at once
     assert len(slept) == n
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fast_leg_frame_encoder_matches_reference_builder(seed):
+    rng = np.random.default_rng(seed)
+    perm = rng.permutation(18) + 1
+    cfg = variant(servos__ids=perm.reshape(6, 3).tolist())
+    codec = JointCodec(cfg)
+    cmd = rng.integers(-90, 91, size=(6, 3))
+    t = int(rng.integers(0, 2001))
+    by_id = {int(cfg.servos.ids[leg, j]): int(cmd[leg, j]) for leg in range(6) for j in range(3)}
+    ref = b"".join(P.leg_frame(b + 1, by_id[3 * b + 1], by_id[3 * b + 2], by_id[3 * b + 3], t)
+                   for b in range(6))
+    assert codec.encode_degrees(cmd, t) == ref
