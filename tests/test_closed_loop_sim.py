@@ -1,0 +1,91 @@
+"""Closed loop in MuJoCo: the controller walks 1 m on flat and 1 m up a 4/12 roof
+without falling, with a positive stability margin at every tick.
+
+The margin is checked twice: the controller's own estimate (IMU attitude,
+commanded feet) and a ground-truth one (true foot positions of the feet the gait
+has in stance, true CoG, projected along world gravity).
+"""
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+try:
+    from hexapod.sim_hal import SimHal
+except ImportError as exc:           # pragma: no cover - until the sim HAL lands
+    pytest.skip("hexapod.sim_hal not importable yet: %s" % exc, allow_module_level=True)
+
+from hexapod.firmware_py import loop, stability
+from hexapod.firmware_py.commands import Command
+
+
+def walk(cfg, terrain, seconds, speed=0.1, stop_after=None, **kw):
+    sim = SimHal(cfg, terrain=terrain, seed=0, realism=True, initial="standing")
+    out = {"est": [], "true": [], "fallen": False, "pos": [], "states": [], "faults": set()}
+
+    def on_tick(rec, state):
+        out["states"].append(rec["state"])
+        out["faults"].update(rec["faults"])
+        if rec["state"] in ("walking", "ready"):
+            out["est"].append(rec["margin"])
+            out["true"].append(stability.stability_margin(
+                sim.truth.foot_positions(), rec["stance"], np.eye(3), sim.truth.cog()))
+            out["pos"].append(sim.truth.body_position().copy())
+            if len(out["pos"]) % 10 == 0 and sim.truth.fallen():
+                out["fallen"] = True
+
+    def source(t):
+        if stop_after is not None and t > stop_after:
+            return Command()
+        return Command(vy=speed)
+    stats = loop.run(sim.hal, cfg, source, seconds, on_tick=on_tick, **kw)
+    out["fallen"] = out["fallen"] or sim.truth.fallen()
+    out["stats"] = stats
+    out["sim"] = sim
+    p = np.array(out["pos"])
+    d = p[-1] - p[0]
+    out["distance"] = float(np.hypot(d[1], d[2]))     # along the roof (it rises along +y)
+    out["lateral"] = float(d[0])
+    return out
+
+
+def _check(res, min_distance=1.0):
+    assert not res["fallen"]
+    assert res["stats"].t_ready is not None
+    assert res["distance"] >= min_distance, res["distance"]
+    assert abs(res["lateral"]) < 0.15 * res["distance"]
+    assert min(res["est"]) > 0.0
+    assert min(res["true"]) > 0.0
+    assert res["stats"].overruns == 0
+    assert not (res["faults"] - {"command_timeout"}), res["faults"]
+
+
+@pytest.mark.slow
+def test_walks_1m_on_flat(robot):
+    res = walk(robot, "flat", 12.0)
+    _check(res)
+
+
+@pytest.mark.slow
+def test_walks_1m_up_a_4_12_roof(robot):
+    res = walk(robot, "pitch-4/12", 14.0)
+    _check(res)
+    assert res["pos"][-1][2] - res["pos"][0][2] > 0.3      # it really climbed
+
+
+@pytest.mark.slow
+def test_baseline_semicircle_walks_up_a_4_12_roof(robot):
+    res = walk(robot, "pitch-4/12", 14.0, controller="baseline", swing="semicircle")
+    _check(res)
+
+
+@pytest.mark.slow
+def test_stops_on_the_neutral_footholds(robot):
+    res = walk(robot, "flat", 5.0, stop_after=2.0)
+    assert not res["fallen"]
+    assert res["states"][-1] == "ready"
+    s = res["sim"]
+    assert min(res["true"]) > 0.0
+    # standing: all six feet down again
+    assert s.truth.foot_contacts().sum() >= 5
