@@ -25,22 +25,25 @@ Fault injection (attributes, change them at any time):
 The emulator holds commands as the board would: angles outside -90..90
 degrees, leg numbers outside 1..6 or ids outside 1..18 are counted in
 ``rejected`` and ignored. Motion is instantaneous (reads return the last
-commanded angle); ``log`` keeps every decoded frame.
+commanded angle); ``log`` keeps the last ``log_size`` decoded frames,
+``frames_received`` counts all of them.
 """
+import collections
 import os
 import random
 import select
 import threading
 import time
 import tty
-from typing import Dict, List, Optional
+from typing import Deque, Dict, Optional
 
 from . import muto_protocol as P
 
 
 class BoardEmulator:
     def __init__(self, link: Optional[str] = None, battery_percent: int = 90,
-                 version: bytes = b"\x01\x02", seed: int = 0, angle_limit: int = 90):
+                 version: bytes = b"\x01\x02", seed: int = 0, angle_limit: int = 90,
+                 log_size: int = 100000):
         self.link = link
         self.battery_percent = battery_percent
         self.version = bytes(version)
@@ -53,7 +56,8 @@ class BoardEmulator:
         self.buzzer = 0
         self.attitude = (150, -250, 9000, 31)    # 0.01 deg roll, pitch, yaw; temperature
         self.raw_imu = (10, -20, 16384, 1, -2, 3, 100, 200, -300)
-        self.log: List[P.Frame] = []
+        self.log: Deque[P.Frame] = collections.deque(maxlen=log_size)   # last frames
+        self.frames_received = 0
         self.rejected = 0
         self.bytes_received = 0
         # faults
@@ -203,10 +207,10 @@ class BoardEmulator:
         return P.s16be_bytes(r) + P.s16be_bytes(p) + P.s16be_bytes(y) + bytes((temp & 0xFF,))
 
     def wait_frames(self, count: int, timeout: float = 2.0) -> bool:
-        """Block until ``len(log) >= count`` (tests)."""
+        """Block until ``frames_received >= count`` (tests)."""
         deadline = time.monotonic() + timeout
         with self._frame_event:
-            while len(self.log) < count:
+            while self.frames_received < count:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     return False
@@ -217,6 +221,7 @@ class BoardEmulator:
     def _handle(self, fr: P.Frame) -> None:
         with self._lock:
             self.log.append(fr)
+            self.frames_received += 1
             if fr.ins == P.INS_WRITE:
                 self._write(fr)
             self._frame_event.notify_all()
@@ -315,5 +320,5 @@ class BoardEmulator:
         with self._lock:
             return {"angles": dict(self.angles), "torque": dict(self.torque),
                     "offsets": dict(self.offsets), "mode": self.mode, "buzzer": self.buzzer,
-                    "frames": len(self.log), "rejected": self.rejected,
+                    "frames": self.frames_received, "rejected": self.rejected,
                     "bytes_received": self.bytes_received, "time_field": self.last_time_field}

@@ -153,14 +153,13 @@ def test_reads_and_simple_writes(emu, cfg):
     acc, gyr, mag = board.read_raw_imu()
     assert acc == (10, -20, 16384) and mag == (100, 200, -300)
     bus = MutoServoBus(cfg, board)
+    n = emu.frames_received
     bus.set_torque(True)
     board.stand()
     board.buzzer(3)
     bus.set_torque(False, (2, 1))     # leg 2 femur = id 8
     board.stop()
-    n = len(emu.log)
-    time.sleep(0.05)
-    assert emu.wait_frames(n)
+    assert emu.wait_frames(n + 5)
     s = emu.snapshot()
     assert s["mode"] == "stop" and s["buzzer"] == 3
     assert not s["torque"][8] and all(v for k, v in s["torque"].items() if k != 8)
@@ -213,7 +212,7 @@ def test_unplug_replug_reconnects(emu, cfg):
         bus.write_joint_targets(q, 0.01)
     emu.replug()
     time.sleep(0.06)                           # reconnect attempts are rate limited
-    frames = len(emu.log)
+    frames = emu.frames_received
     q[0, 0] = 12 * DEG
     assert bus.write_joint_targets(q, 0.01).bytes_written == 84
     assert emu.wait_frames(frames + 6)

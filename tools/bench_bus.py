@@ -90,7 +90,7 @@ def run_bus_bench(cfg, updates: int = 20000, seed: int = 0, emulator: bool = Fal
                 "write_call_p99_us": round(float(np.percentile(wt, 99)) * 1e6, 1),
                 "bytes_written": written,
                 "bytes_received_by_emulator": emu.bytes_received,
-                "frames_received": len(emu.log),
+                "frames_received": emu.frames_received,
                 "inter_frame_gap_s": 0.0,
             }
     return rep
