@@ -36,6 +36,16 @@ State machine (``state.mode``)::
   shifts away from the failed leg with all six feet down, then the failed foot
   is lifted to its parked position (``five_leg_transition``), then ``ready``.
 
+Posture compensation and the joint limits: at the vendor standing pose the
+femur has only ~15 deg (about 19 mm of foot lift) before its -45 deg limit, and
+the swing height h and the compensation tilt compete for it. Standing still
+the compensation is limited only by the supporting legs (bisection back-off
+when a stance leg would leave its limits; about 5 deg on a 4/12 roof).
+Walking, it is kept inside ``ControllerParams.comp_box`` -- the tilt at which
+every working leg can still lift its foot h above its neutral foothold
+(+-0.6 deg with h = 15 mm) -- and a walk command waits until the compensation
+has slewed into that box. A taller walking stance would widen it.
+
 Targets: (6, 3) model joint angles, rad, always finite and inside the joint
 limits. ``record["torque"]`` says whether the servos should be powered
 (False in disarmed / calibrating).
@@ -350,16 +360,24 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
             vx = vy = wz = 0.0
             if not s.gs.active:
                 _begin_five_leg(s, dec.five_leg)
+        box = False
         if s.mode == FIVE_LEG_TRANSITION:
             feet, stance = _five_leg_transition(s, dt)
         else:
-            if mode == READY and (vx != 0.0 or vy != 0.0 or wz != 0.0):
-                s.mode = WALKING
+            want = vx != 0.0 or vy != 0.0 or wz != 0.0
+            if s.mode == READY and want:
+                # walking needs swing headroom: first bring the compensation into
+                # its walking box (slewed), then start the gait
+                if _in_box(s):
+                    s.mode = WALKING
+                else:
+                    vx = vy = wz = 0.0
             feet, stance = gait.step(s.gp, s.gs, vx, vy, wz, dt)
             if s.mode == WALKING and not s.gs.active:
                 s.mode = READY
+            box = want or s.gs.active
         s.crouch += max(-CROUCH_RATE * dt, min(CROUCH_RATE * dt, crouch_target - s.crouch))
-        targets, ik_ok, margin = _pose(s, feet, stance, R, dt, posture_on=True)
+        targets, ik_ok, margin = _pose(s, feet, stance, R, dt, posture_on=True, box=box)
     elif mode == FIVE_LEG_TRANSITION:
         feet, stance = _five_leg_transition(s, dt)
         targets, ik_ok, margin = _pose(s, feet, stance, R, dt, posture_on=True)
@@ -383,11 +401,23 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
     return s, targets, record
 
 
+def _in_box(s: ControllerState) -> bool:
+    rx_lo, rx_hi, ry_lo, ry_hi = s.params.comp_box(s.gp)
+    return rx_lo <= s.comp_rx <= rx_hi and ry_lo <= s.comp_ry <= ry_hi
+
+
 def _pose(s: ControllerState, feet: np.ndarray, stance: np.ndarray, R: np.ndarray, dt: float,
-          posture_on: bool):
-    """Posture compensation + body-pose IK. Returns (targets, ik_ok, margin)."""
+          posture_on: bool, box: bool = False):
+    """Posture compensation + body-pose IK. Returns (targets, ik_ok, margin).
+
+    box -- walking: keep the compensation inside ``comp_box`` (entered at the
+           posture slew rate), so the swing legs keep their lift headroom.
+           Standing still the compensation is limited only by the supporting
+           legs (bisection back-off below).
+    """
     p = s.params
     s.stance = stance
+    rx0, ry0 = s.comp_rx, s.comp_ry
     if posture_on:
         e_x, e_y = posture.cog_error(p.pp, feet, stance, R, s.gp.neutral, s.comp_rx, s.comp_ry,
                                      s.pivot)
@@ -395,12 +425,18 @@ def _pose(s: ControllerState, feet: np.ndarray, stance: np.ndarray, R: np.ndarra
     trans = (0.0, 0.0, -s.crouch)
     # Joint-limit box of the compensation (see ControllerParams.comp_box): every
     # working leg keeps room to lift its foot h above the neutral foothold.
-    rx_lo, rx_hi, ry_lo, ry_hi = p.comp_box(s.gp)
-    crx = min(rx_hi, max(rx_lo, s.comp_rx))
-    cry = min(ry_hi, max(ry_lo, s.comp_ry))
-    if crx != s.comp_rx or cry != s.comp_ry:
-        s.comp_rx, s.comp_ry = crx, cry
-        s.post = s.post._replace(comp_rx=crx, comp_ry=cry)
+    if box:
+        rx_lo, rx_hi, ry_lo, ry_hi = p.comp_box(s.gp)
+        step = p.pp.max_rate * dt
+        crx = min(rx_hi, max(rx_lo, s.comp_rx))
+        cry = min(ry_hi, max(ry_lo, s.comp_ry))
+        if crx != s.comp_rx or cry != s.comp_ry:
+            # slew from the last applied value toward the box (never a jump when
+            # walking starts on a slope; the posture update cannot hold it out)
+            crx = rx0 + max(-step, min(step, crx - rx0))
+            cry = ry0 + max(-step, min(step, cry - ry0))
+            s.comp_rx, s.comp_ry = crx, cry
+            s.post = s.post._replace(comp_rx=crx, comp_ry=cry)
     if s.comp_rx != 0.0 or s.comp_ry != 0.0 or s.crouch != 0.0:
         feet_cmd = kinematics.body_pose_feet(feet, trans, rx=s.comp_rx, ry=s.comp_ry,
                                              pivot=s.pivot)
