@@ -8,6 +8,9 @@
   behaviour (data reads 0 until woken), ranges from GYRO_CONFIG_1 /
   ACCEL_CONFIG, bypass (INT_PIN_CFG bit 1) makes the ``Ak09916Emu`` visible.
 * ``Mpu9250Emu`` + ``Ak8963Emu`` (fuse-ROM ASA values, 16-bit mode).
+* Sensor noise: +-``noise_lsb`` counts, uniform, seeded (a live chip is never
+  perfectly constant); ``brownout()`` puts a chip back into its power-on
+  (sleeping) state, like a supply glitch.
 * Magnetometers: continuous mode at 100 Hz with the DRDY / ST2 handshake
   (data-ready set when a new sample is due, cleared by reading ST2) and
   injectable overflow (``overflow_next``).
@@ -197,9 +200,12 @@ class _Imu(RegisterDevice):
     ACCEL_FS = (16384.0, 8192.0, 4096.0, 2048.0)
     GYRO_FS = (131.0, 65.5, 32.8, 16.4)
 
-    def __init__(self, motion: Motion, clock: Callable[[], float], temperature: float = 25.0):
+    def __init__(self, motion: Motion, clock: Callable[[], float], temperature: float = 25.0,
+                 noise_lsb: int = 1, seed: int = 0):
         self.motion, self.clock = motion, clock
         self.temperature = temperature
+        self.noise_lsb = noise_lsb        # uniform integer sensor noise, +-LSB (seeded)
+        self._rng = random.Random(seed)
         self._sample = ([0] * 6, [0] * 6, [0, 0])
         self.resets = 0
 
@@ -217,9 +223,11 @@ class _Imu(RegisterDevice):
         a_fs, g_fs = self._ranges()
         a: List[int] = []
         g: List[int] = []
+        n = self.noise_lsb
+        rnd = self._rng.randint
         for k in range(3):
-            a += _be(acc[k] / GRAVITY * self.ACCEL_FS[a_fs])
-            g += _be(math.degrees(gyr[k]) * self.GYRO_FS[g_fs])
+            a += _be(acc[k] / GRAVITY * self.ACCEL_FS[a_fs] + (rnd(-n, n) if n else 0))
+            g += _be(math.degrees(gyr[k]) * self.GYRO_FS[g_fs] + (rnd(-n, n) if n else 0))
         self._sample = (a, g, _be(self._temp_raw()))
 
     def _temp_raw(self) -> float:
@@ -228,9 +236,14 @@ class _Imu(RegisterDevice):
 
 class Icm20948Emu(_Imu):
     def __init__(self, motion: Motion = still, clock: Callable[[], float] = time.monotonic,
-                 temperature: float = 25.0, who_am_i: int = 0xEA):
-        super().__init__(motion, clock, temperature)
+                 temperature: float = 25.0, who_am_i: int = 0xEA, noise_lsb: int = 1,
+                 seed: int = 0):
+        super().__init__(motion, clock, temperature, noise_lsb, seed)
         self.who_am_i = who_am_i
+        self._reset_regs()
+
+    def brownout(self) -> None:
+        """Power glitch: back to the power-on state (asleep, default ranges)."""
         self._reset_regs()
 
     def _reset_regs(self) -> None:
@@ -280,10 +293,15 @@ class Icm20948Emu(_Imu):
 
 class Mpu9250Emu(_Imu):
     def __init__(self, motion: Motion = still, clock: Callable[[], float] = time.monotonic,
-                 temperature: float = 25.0, who_am_i: int = 0x71):
-        super().__init__(motion, clock, temperature)
+                 temperature: float = 25.0, who_am_i: int = 0x71, noise_lsb: int = 1,
+                 seed: int = 0):
+        super().__init__(motion, clock, temperature, noise_lsb, seed)
         self.who_am_i = who_am_i
         self.regs: Dict[int, int] = {}
+
+    def brownout(self) -> None:
+        """Power glitch: back to the power-on state (asleep: PWR_MGMT_1 SLEEP set)."""
+        self.regs = {0x6B: 0x40}
 
     @property
     def bypass(self) -> bool:
@@ -376,15 +394,15 @@ class EmulatedI2CBus:
 
 def emulated_imu_bus(chip: str = "icm20948", address: int = 0x68, motion: Motion = still,
                      clock: Callable[[], float] = time.monotonic, seed: int = 0,
-                     magnetometer: bool = True) -> EmulatedI2CBus:
+                     magnetometer: bool = True, noise_lsb: int = 1) -> EmulatedI2CBus:
     """A bus holding one emulated IMU (and its magnetometer at 0x0C)."""
     imu: _Imu
     mag: _Mag
     if chip == "icm20948":
-        imu = Icm20948Emu(motion, clock)
+        imu = Icm20948Emu(motion, clock, noise_lsb=noise_lsb, seed=seed)
         mag = Ak09916Emu(imu, motion, clock)
     elif chip == "mpu9250":
-        imu = Mpu9250Emu(motion, clock)
+        imu = Mpu9250Emu(motion, clock, noise_lsb=noise_lsb, seed=seed)
         mag = Ak8963Emu(imu, motion, clock)
     else:
         raise ValueError("unknown chip %r (icm20948 | mpu9250)" % (chip,))

@@ -15,9 +15,17 @@
 * The magnetometer is read through the chip's I2C bypass with its data-ready /
   overflow handshake, at most at its 100 Hz rate; ``ImuSample.mag`` is None on
   ticks without a fresh, valid magnetometer sample (or if the magnetometer was
-  not found: ``mag_error`` says why).
+  not found: ``mag_error`` says why). A magnetometer I2C failure costs only
+  that tick's ``mag`` (counted in ``stats["mag_errors"]``), never the
+  accel/gyro sample.
 * Timestamps come from an injectable clock (default ``time.monotonic``), taken
   right after the accel/gyro burst read.
+* Frozen data: a live 16-bit sensor never returns the same 12 accel/gyro bytes
+  many times in a row (noise). After ``stale_reads`` identical raw samples
+  (default: 0.25 s worth at ``imu.rate_hz``, at least 20) -- e.g. the chip
+  reset itself on a brown-out and sleeps, or the bus returns a stuck value --
+  ``read`` raises ``ImuError`` and the next ``read`` re-initialises the chip
+  (probe + configure). A frozen "level" IMU on a roof must never look healthy.
 """
 import math
 import time
@@ -69,7 +77,8 @@ class I2cImu(Imu):
 
     def __init__(self, cfg, bus: Any = None, clock: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = time.sleep,
-                 calibration: Optional[ImuCalibration] = None, use_mag: bool = True):
+                 calibration: Optional[ImuCalibration] = None, use_mag: bool = True,
+                 stale_reads: Optional[int] = None):
         hw, ic = cfg.imu_hardware, cfg.imu
         self.bus_number = int(hw.i2c_bus)
         self.address = int(hw.address)
@@ -93,8 +102,14 @@ class I2cImu(Imu):
         self.mag_error: Optional[str] = None
         self.mag_every = max(1, int(round(self.rate_hz / 100.0)))
         self._tick = 0
+        self.stale_reads = (max(20, int(0.25 * self.rate_hz)) if stale_reads is None
+                            else int(stale_reads))
+        self._last_raw: Optional[Tuple[int, ...]] = None
+        self._same = 0
+        self._needs_init = False
         self.stats = {"reads": 0, "retries": 0, "failures": 0, "mag_samples": 0,
-                      "mag_overflows": 0}
+                      "mag_overflows": 0, "mag_errors": 0, "stale": 0, "reinits": 0}
+        self._mag_fail = 0
         self.notes: List[str] = []
         self.set_calibration(calibration)
         self._own_bus = bus is None
@@ -181,11 +196,42 @@ class I2cImu(Imu):
     # ----------------------------------------------------------------- HAL
     def read_chip(self) -> Tuple[float, np.ndarray, np.ndarray, Optional[np.ndarray], float]:
         """Chip-frame SI sample: (t, accel m/s^2, gyro rad/s, mag uT or None, temp C)."""
+        if self._needs_init:
+            self.stats["reinits"] += 1
+            self.mag_ok = False
+            self._probe()
+            self._configure()
+            self._needs_init = False
+            self._last_raw, self._same = None, 0
         acc, gyr, temp = self._read_raw()
+        raw = tuple(acc) + tuple(gyr)
+        if raw == self._last_raw:
+            self._same += 1
+            if self.stale_reads > 0 and self._same + 1 >= self.stale_reads:
+                self.stats["stale"] += 1
+                self._needs_init = True
+                raise ImuError("%s: accel/gyro data unchanged for %d reads (chip reset or "
+                               "asleep?); re-initialising on the next read"
+                               % (self.where, self._same + 1))
+        else:
+            self._last_raw, self._same = raw, 0
         t = self._clock()
         mag = None
         if self.mag_ok and self._tick % self.mag_every == 0:
-            m = self._read_mag()
+            try:
+                m = self._read_mag()
+            except ImuError as exc:
+                # The magnetometer is optional: this tick has no mag; accel/gyro still count.
+                # Recorded (stats, mag_error); after 10 failures in a row it is switched off
+                # until the next re-initialisation.
+                m = None
+                self.stats["mag_errors"] += 1
+                self._mag_fail += 1
+                self.mag_error = str(exc)
+                if self._mag_fail >= 10:
+                    self.mag_ok = False
+            else:
+                self._mag_fail = 0
             if m is not None:
                 mag = np.array(m, dtype=float)
                 self.stats["mag_samples"] += 1

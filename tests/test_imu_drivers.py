@@ -50,7 +50,7 @@ def test_level_still_reads_gravity_and_timestamps(chip):
     s = imu.read()
     assert s.t == 123.25
     assert s.accel == pytest.approx([0, 0, GRAVITY], abs=2e-3)
-    assert s.gyro == pytest.approx([0, 0, 0], abs=1e-6)
+    assert s.gyro == pytest.approx([0, 0, 0], abs=3e-4)      # +-1 LSB emulated noise
     assert s.temperature == pytest.approx(25.0, abs=0.01)
     assert s.mag == pytest.approx([20.0, 5.0, -40.0], abs=0.2)
 
@@ -204,3 +204,37 @@ def test_calibration_refuses_a_moving_robot():
     with pytest.raises(CalibrationError, match="tilt"):
         imu_calibration_from_samples(np.tile([0, 5.0, 8.0], (50, 1)), np.zeros((50, 3)))
     assert ImuCalibration().is_identity
+
+
+@pytest.mark.parametrize("chip", CHIPS)
+def test_brownout_frozen_data_is_a_fault_then_reinitialised(chip):
+    imu, bus, clock = rig(chip, rate_hz=200)
+    assert imu.stale_reads == 50
+    for _ in range(60):                        # a live, noisy chip never looks frozen
+        clock.t += 0.005
+        imu.read()
+    bus.devices[0x68].brownout()               # chip back in its power-on (sleeping) state
+    errors = []
+    for _ in range(60):
+        clock.t += 0.005
+        try:
+            imu.read()
+        except ImuError as exc:
+            errors.append(str(exc))
+            break
+    assert errors and "unchanged for 50 reads" in errors[0] and "/dev/i2c-1" in errors[0]
+    s = imu.read()                             # re-probe + configure, then data again
+    assert imu.stats["reinits"] == 1 and imu.stats["stale"] == 1 and imu.mag_ok
+    assert s.accel[2] == pytest.approx(GRAVITY, abs=2e-3)
+    assert bus.devices[0x68].resets == 2
+
+
+def test_noise_free_stuck_value_trips_the_stale_check():
+    clock = Clock()
+    bus = emulated_imu_bus("icm20948", clock=clock, noise_lsb=0)
+    imu = make_imu(make_cfg("icm20948"), bus=bus, clock=clock, sleep=lambda s: None,
+                   stale_reads=5)
+    for _ in range(4):
+        imu.read()
+    with pytest.raises(ImuError, match="unchanged for 5 reads"):
+        imu.read()
