@@ -37,6 +37,10 @@ from .terrain import Terrain, make_terrain
 _EPS = 1e-9
 
 
+class SimulationError(RuntimeError):
+    """The physics diverged; the run is invalid."""
+
+
 class SimClock(Clock):
     def __init__(self, sim: "SimHal"):
         self._sim = sim
@@ -194,6 +198,8 @@ class SimHal:
         from .truth import Truth
         self.truth = Truth(self)
         self.steps = 0
+        self._warn_bad = int(mujoco.mjtWarning.mjWARN_BADQACC)
+        self._warn_badv = int(mujoco.mjtWarning.mjWARN_BADQVEL)
         self._place(initial)
 
     # ------------------------------------------------------------- placement
@@ -302,6 +308,9 @@ class SimHal:
                 n = max(1, min(n, k))
             mj.mj_step(m, d, nstep=n)
             self.steps += n
+            if d.warning[self._warn_bad].number or d.warning[self._warn_badv].number:
+                raise SimulationError("physics diverged at t=%.4f s (NaN / huge accelerations); "
+                                      "the timestep is too large for these settings" % d.time)
 
     def step_seconds(self, seconds: float) -> None:
         self.advance_to(self.data.time + seconds)

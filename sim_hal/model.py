@@ -153,8 +153,8 @@ def build_xml(cfg, terrain: Terrain, params: SimParams) -> str:
     body, act, sens, defaults = robot_xml(cfg, params)
     return """<mujoco model="%(name)s">
 <compiler angle="degree" autolimits="true"/>
-<option timestep="%(dt).10g" integrator="%(integ)s" cone="%(cone)s" impratio="%(imp).10g"
-        iterations="%(it)d" ls_iterations="%(ls)d" magnetic="%(mag)s"/>
+<option timestep="%(dt).10g" integrator="%(integ)s" solver="%(solver)s" cone="%(cone)s" impratio="%(imp).10g"
+        iterations="%(it)d" ls_iterations="%(ls)d" tolerance="%(tol).10g" magnetic="%(mag)s"/>
 <visual><global offwidth="1280" offheight="720"/><quality shadowsize="2048"/>
 <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/></visual>
 <asset>
@@ -177,8 +177,8 @@ def build_xml(cfg, terrain: Terrain, params: SimParams) -> str:
 %(sens)s
 </sensor>
 </mujoco>
-""" % dict(name=cfg.name, dt=params.timestep, integ=params.integrator, cone=params.cone,
-           imp=params.impratio, it=params.solver_iterations, ls=params.ls_iterations,
+""" % dict(name=cfg.name, dt=params.timestep, solver=params.solver, integ=params.integrator, cone=params.cone,
+           imp=params.impratio, it=params.solver_iterations, tol=params.tolerance, ls=params.ls_iterations,
            mag=_f(params.magnetic_field_ut), defaults=defaults, terrain=terrain_xml(terrain),
            body=body, act=act, sens=sens)
 

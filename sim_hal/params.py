@@ -13,14 +13,19 @@ from typing import Optional
 @dataclass(frozen=True)
 class SimParams:
     # --- numerics ------------------------------------------------------
-    timestep: float = 0.002          # s; implicitfast is stable here with these servos
+    # timestep: 2.5 ms = 4 steps per 10 ms control tick, 2 per 5 ms IMU sample, bus
+    # latency applied within 0.2 ms. Walking bench: 2 ms -> ~29x, 2.5 ms -> ~34x real
+    # time; standing creep and walking distance unchanged within 0.5 %.
+    timestep: float = 0.0025
     integrator: str = "implicitfast"
+    solver: str = "Newton"
     cone: str = "elliptic"
     # impratio: measured body creep standing 20 s on 6/12: 10 -> 1.3 mm, 30 -> 0.45 mm,
     # 50 -> 0.27 mm, 100 -> unstable (robot slides). 30 keeps a wide stability margin.
     impratio: float = 30.0
-    solver_iterations: int = 50
-    ls_iterations: int = 20
+    solver_iterations: int = 100    # MuJoCo defaults; fewer line-search iterations diverged
+    ls_iterations: int = 50
+    tolerance: float = 1e-8
     # --- servo model ---------------------------------------------------
     # Position loop gain: the servo reaches stall torque at this position
     # error (hobby bus servos are proportional with a small dead band).

@@ -15,6 +15,8 @@ from typing import List, Optional
 COMMAND_MODULES = [
     "hexapod.tools.cmd_config",
     "hexapod.tools.cmd_kinematics",
+    "hexapod.tools.cmd_sim",
+    "hexapod.tools.cmd_bench",
     "hexapod.tools.cmd_emulate",
     "hexapod.tools.cmd_calibrate",
 ]

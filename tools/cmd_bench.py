@@ -1,0 +1,152 @@
+"""``hexapod bench <what>``: speed benchmarks with JSON output.
+
+Subcommands are registered by small functions, one per benchmark
+(``_register_sim`` here; ``tick`` and ``bus`` may be added beside it). Timing
+belongs here, never in unit tests.
+
+``hexapod bench sim [--duration S] [--terrain T] [--json]``: simulated
+seconds per wall second on one core, closed loop through the HAL (a control
+tick every ``cfg.dt``: IMU read, full servo update, ``sleep_until``), for
+standing and for walking. Walking uses an **open-loop tripod joint
+trajectory** until the controller is wired in (the JSON says which).
+"""
+import argparse
+import json
+import math
+import time
+
+
+def register(sub: "argparse._SubParsersAction") -> None:
+    p = sub.add_parser("bench", help="speed benchmarks (JSON output)")
+    bsub = p.add_subparsers(dest="bench_command", metavar="BENCH")
+    _register_sim(bsub)
+    from .bench_tick import register_tick   # controller step timing (issue 4)
+    register_tick(bsub)
+    __import__("hexapod.tools.bench_bus", fromlist=["register"]).register(bsub)   # bench bus
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+# --------------------------------------------------------------------------- sim
+
+def _register_sim(bsub: "argparse._SubParsersAction") -> None:
+    s = bsub.add_parser("sim", help="simulator speed: sim seconds per wall second")
+    s.add_argument("--duration", type=float, default=20.0,
+                   help="simulated seconds per case (default 20)")
+    s.add_argument("--terrain", default="flat", help="scene for the walking case (default flat)")
+    s.add_argument("--stand-terrain", default="pitch-6/12",
+                   help="scene for the standing case (default pitch-6/12)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--json", action="store_true", help="JSON output")
+    s.set_defaults(func=run_sim)
+
+
+class TripodOpenLoop:
+    """Open-loop tripod joint trajectory (bench stand-in for the controller).
+
+    Legs 0, 2, 4 and 1, 3, 5 alternate; the coxa sweeps +-``amp`` (stance:
+    foot moves backwards, so the body goes forward), the femur lifts by
+    ``lift`` in swing. No IK, no feedback.
+    """
+
+    name = "open-loop tripod joint trajectory (no controller yet)"
+
+    def __init__(self, cfg, sim, period: float = None, amp_deg: float = 10.0,
+                 lift_deg: float = 20.0):
+        import numpy as np
+        from hexapod.firmware_py import kinematics as kin
+        self.np = np
+        self.hal = sim.hal
+        self.dt = cfg.dt
+        self.q0 = kin.standing_joint_angles(cfg)
+        self.period = period or cfg.gait.period
+        self.amp = math.radians(amp_deg)
+        self.lift = math.radians(lift_deg)
+        # +coxa swings a right leg's foot forward, a left leg's backward
+        self.side = np.array([1.0 if math.cos(leg.yaw) > 0 else -1.0 for leg in cfg.geometry.legs])
+        self.group = np.array([0, 1, 0, 1, 0, 1])
+
+    def joints(self, t: float):
+        np = self.np
+        ph = (t / self.period + 0.5 * self.group) % 1.0
+        swing = ph >= 0.5
+        s = np.where(swing, (ph - 0.5) * 2.0, ph * 2.0)          # 0..1 within the phase
+        fwd = np.where(swing, -1.0 + 2.0 * s, 1.0 - 2.0 * s)     # stance: +1 -> -1
+        q = self.q0.copy()
+        q[:, 0] += self.side * self.amp * fwd
+        q[:, 1] -= np.where(swing, self.lift * np.sin(math.pi * s), 0.0)
+        return q
+
+    def tick(self, t: float) -> None:
+        self.hal.imu.read()
+        self.hal.servos.write_joint_targets(self.joints(t), self.dt)
+
+
+def _time_case(cfg, terrain: str, driver_factory, duration: float, seed: int) -> dict:
+    from hexapod.sim_hal import SimHal
+    from hexapod.tools.cmd_sim import run_loop
+    sim = SimHal(cfg, terrain=terrain, seed=seed, realism=True)
+    driver = driver_factory(cfg, sim)
+    p0 = sim.truth.body_position()
+    w0, c0 = time.perf_counter(), time.process_time()
+    run_loop(cfg, sim, driver, duration)
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    p1 = sim.truth.body_position()
+    return {
+        "terrain": terrain,
+        "driver": driver.name,
+        "sim_s": round(sim.time, 4),
+        "wall_s": round(wall, 4),
+        "cpu_s": round(cpu, 4),
+        "sim_s_per_wall_s": round(sim.time / wall, 2),
+        "sim_s_per_cpu_s": round(sim.time / cpu, 2) if cpu > 0 else None,
+        "physics_steps": sim.steps,
+        "fell": sim.truth.fallen(),
+        "forward_progress_m": round(float(p1[1] - p0[1]), 4),
+    }
+
+
+def run_sim(args: argparse.Namespace) -> int:
+    import os
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from hexapod.firmware_py.config import load_robot_config
+    from hexapod.tools.cli import CommandError
+    from hexapod.tools.cmd_sim import StandDriver
+    try:
+        import mujoco
+        from hexapod.sim_hal import SimParams
+    except ImportError as exc:
+        raise CommandError("bench sim needs the 'sim' extra (pip install .[sim]): %s" % exc)
+    if not args.duration > 0:
+        raise CommandError("--duration must be > 0 s, got %g" % args.duration)
+    cfg = load_robot_config(args.config)
+    p = SimParams()
+    try:
+        stand = _time_case(cfg, args.stand_terrain, StandDriver, args.duration, args.seed)
+        walk = _time_case(cfg, args.terrain, TripodOpenLoop, args.duration, args.seed)
+    except ValueError as exc:
+        raise CommandError(str(exc))
+    rep = {
+        "benchmark": "sim",
+        "mujoco": mujoco.__version__,
+        "timestep_s": p.timestep,
+        "integrator": p.integrator,
+        "cone": p.cone,
+        "impratio": p.impratio,
+        "control_rate_hz": cfg.loop_rate_hz,
+        "realism": True,
+        "single_core": True,
+        "target_sim_s_per_wall_s": 25.0,
+        "standing": stand,
+        "walking": walk,
+        "note": "walking uses an open-loop tripod joint trajectory through the HAL until "
+                "the controller is wired in",
+    }
+    if args.json:
+        print(json.dumps(rep, indent=2))
+    else:
+        for k in ("standing", "walking"):
+            c = rep[k]
+            print("%-8s %-12s %6.1f sim s / wall s  (%.1f s in %.2f s wall, fell=%s)"
+                  % (k, c["terrain"], c["sim_s_per_wall_s"], c["sim_s"], c["wall_s"], c["fell"]))
+        print(rep["note"])
+    return 0
