@@ -122,6 +122,15 @@ class GaitParams:
     max_dt: float = 0.05      # s, a longer gap (overrun) is clamped
 
     @property
+    def neutral_list(self):
+        """The neutral footholds as nested Python lists (cached; for the per-leg loop)."""
+        cached = self.__dict__.get("_neutral_list")
+        if cached is None:
+            cached = self.neutral.tolist()
+            object.__setattr__(self, "_neutral_list", cached)
+        return cached
+
+    @property
     def swing_fraction(self) -> float:
         return 1.0 - self.duty
 
@@ -264,7 +273,9 @@ def step(gp: GaitParams, gs: GaitState, vx_cmd: float, vy_cmd: float, wz_cmd: fl
     """Advance the gait by ``dt``; returns (feet (6, 3) nominal body frame, stance mask (6,)).
 
     ``gs`` is updated in place (the returned feet array is ``gs.feet``: copy it
-    if you keep it across ticks).
+    if you keep it across ticks). Plain-float arithmetic per leg (a few numpy
+    calls per tick in total); the swing points equal ``bezier.swing_bezier`` /
+    ``bezier.swing_semicircle`` (tested).
     """
     dt = min(max(float(dt), 0.0), gp.max_dt)
     tvx, tvy, twz = limit_twist(gp, vx_cmd, vy_cmd, wz_cmd)
@@ -284,11 +295,10 @@ def step(gp: GaitParams, gs: GaitState, vx_cmd: float, vy_cmd: float, wz_cmd: fl
     sw = gp.swing_fraction
     off = gp.offsets
     failed = gp.failed_leg
-    feet = gs.feet
 
     if not gs.active:
         if not moving:
-            return feet, stance_mask(gp, gs)
+            return gs.feet, stance_mask(gp, gs)
         gs.active = True
         gs.phase = 0.0
         for i in range(6):
@@ -297,104 +307,132 @@ def step(gp: GaitParams, gs: GaitState, vx_cmd: float, vy_cmd: float, wz_cmd: fl
             lam = (-off[i]) % 1.0
             if lam < _EPS or lam > 1.0 - _EPS:
                 gs.swing[i] = True
-                gs.p0[i] = feet[i]
+                gs.p0[i] = gs.feet[i]
             elif lam < sw:
                 gs.skip[i] = True
 
+    feet = gs.feet.tolist()
+    swing = gs.swing.tolist()
+    skip = gs.skip.tolist()
+    p0 = gs.p0.tolist()
+    n = gp.neutral_list
     dlam = dt / gp.period
     t_st = gp.t_stance
-    n = gp.neutral
-    tau = np.zeros(6)
-    lifting = []
+    tol = gp.stop_tolerance
     phase = gs.phase
+    new_phase = (phase + dlam) % 1.0
+    if new_phase > 1.0 - _EPS:
+        new_phase = 0.0
     for i in range(6):
         if i == failed:
             continue
+        f = feet[i]
         lam = (phase - off[i]) % 1.0
         if lam > 1.0 - _EPS:
             lam = 0.0
+        tau = 0.0
+        lift = False
         if lam < sw:                                   # swing window
             if lam + dlam >= sw - _EPS:                # window ends this tick
-                f = (sw - lam) / dlam if dlam > 0 else 1.0
-                if gs.swing[i]:                        # touch-down exactly on P3
-                    feet[i, 0] = n[i, 0] + 0.5 * (vx - wz * n[i, 1]) * t_st
-                    feet[i, 1] = n[i, 1] + 0.5 * (vy + wz * n[i, 0]) * t_st
-                    feet[i, 2] = n[i, 2]
-                    gs.swing[i] = False
-                    tau[i] = (1.0 - f) * dt
+                fr = (sw - lam) / dlam if dlam > 0 else 1.0
+                if swing[i]:                           # touch-down exactly on P3
+                    ni = n[i]
+                    f[0] = ni[0] + 0.5 * (vx - wz * ni[1]) * t_st
+                    f[1] = ni[1] + 0.5 * (vy + wz * ni[0]) * t_st
+                    f[2] = ni[2]
+                    swing[i] = False
+                    tau = (1.0 - fr) * dt
                 else:
-                    gs.skip[i] = False
-                    tau[i] = dt
-            elif not gs.swing[i]:
-                tau[i] = dt
+                    skip[i] = False
+                    tau = dt
+            elif not swing[i]:
+                tau = dt
         else:                                          # stance window
             if lam + dlam >= 1.0 - _EPS:               # stance ends this tick
-                f = (1.0 - lam) / dlam if dlam > 0 else 1.0
-                near = (abs(feet[i, 0] - n[i, 0]) < gp.stop_tolerance
-                        and abs(feet[i, 1] - n[i, 1]) < gp.stop_tolerance)
+                fr = (1.0 - lam) / dlam if dlam > 0 else 1.0
+                ni = n[i]
+                near = abs(f[0] - ni[0]) < tol and abs(f[1] - ni[1]) < tol
                 if target_zero and not moving and near:
-                    gs.skip[i] = True                  # stopping: already home, stay down
-                    tau[i] = dt
+                    skip[i] = True                     # stopping: already home, stay down
+                    tau = dt
                 else:
-                    tau[i] = f * dt
-                    lifting.append(i)
+                    tau = fr * dt
+                    lift = True
             else:
-                tau[i] = dt
-    phase = (phase + dlam) % 1.0
-    if phase > 1.0 - _EPS:
-        phase = 0.0
-    gs.phase = phase
-
-    # Rigid stance motion of the feet (body frame): p' = Rz(-w tau) (p - v tau).
-    if moving:
-        st = tau > 0.0
-        if st.any():
-            tt = tau[st]
-            x = feet[st, 0] - vx * tt
-            y = feet[st, 1] - vy * tt
+                tau = dt
+        # rigid stance motion (body frame): p' = Rz(-w tau) (p - v tau)
+        if tau > 0.0 and moving:
+            x = f[0] - vx * tau
+            y = f[1] - vy * tau
             if wz != 0.0:
-                c = np.cos(wz * tt)
-                s = np.sin(wz * tt)
-                feet[st, 0] = c * x + s * y
-                feet[st, 1] = c * y - s * x
+                c = math.cos(wz * tau)
+                s = math.sin(wz * tau)
+                f[0] = c * x + s * y
+                f[1] = c * y - s * x
             else:
-                feet[st, 0] = x
-                feet[st, 1] = y
-    for i in lifting:
-        gs.swing[i] = True
-        gs.p0[i] = feet[i]
+                f[0] = x
+                f[1] = y
+        if lift:
+            swing[i] = True
+            p0[i] = [f[0], f[1], f[2]]
+        if swing[i]:
+            lam1 = (new_phase - off[i]) % 1.0
+            if lam1 > 1.0 - _EPS:
+                lam1 = 0.0
+            u = lam1 / sw
+            if u > 1.0:
+                u = 1.0
+            _swing_point(gp, f, p0[i], n[i], u, vx, vy, wz)
+    gs.phase = new_phase
+    gs.feet[:] = feet
+    gs.swing[:] = swing
+    gs.skip[:] = skip
+    gs.p0[:] = p0
 
-    if gs.swing.any():
-        idx = np.flatnonzero(gs.swing)
-        lam = (gs.phase - np.asarray(off)[idx]) % 1.0
-        lam[lam > 1.0 - _EPS] = 0.0
-        u = np.clip(lam / sw, 0.0, 1.0)
-        p0 = gs.p0[idx]
-        nn = n[idx]
-        p3 = nn.copy()
-        p3[:, 0] += 0.5 * (vx - wz * nn[:, 1]) * t_st
-        p3[:, 1] += 0.5 * (vy + wz * nn[:, 0]) * t_st
-        if gp.swing == "semicircle":
-            feet[idx] = bezier.swing_semicircle(p0, p3, gp.height, u)
-        else:
-            v0 = np.empty_like(p0)
-            v0[:, 0] = -(vx - wz * p0[:, 1])
-            v0[:, 1] = -(vy + wz * p0[:, 0])
-            v0[:, 2] = 0.0
-            v3 = np.empty_like(p3)
-            v3[:, 0] = -(vx - wz * p3[:, 1])
-            v3[:, 1] = -(vy + wz * p3[:, 0])
-            v3[:, 2] = 0.0
-            feet[idx] = bezier.swing_bezier(p0, p3, gp.height, u, gp.t_swing, v0, v3, gp.control)
-
-    if target_zero and not moving and not gs.swing.any():
-        d = feet[:, :2] - n[:, :2]
-        if failed >= 0:
-            d[failed] = 0.0
-        if np.all(np.abs(d) < gp.stop_tolerance):
+    if target_zero and not moving and not any(swing):
+        home = True
+        for i in range(6):
+            if i != failed and (abs(feet[i][0] - n[i][0]) >= tol or abs(feet[i][1] - n[i][1]) >= tol):
+                home = False
+                break
+        if home:
             gs.active = False
             gs.skip[:] = False
-    return feet, stance_mask(gp, gs)
+    return gs.feet, stance_mask(gp, gs)
+
+
+def _swing_point(gp: GaitParams, f, a, ni, u: float, vx: float, vy: float, wz: float) -> None:
+    """Write the swing foot at normalised time u into f (plain floats, see bezier.py)."""
+    t_st = gp.t_stance
+    h = gp.height
+    bx = ni[0] + 0.5 * (vx - wz * ni[1]) * t_st     # touch-down point P3
+    by = ni[1] + 0.5 * (vy + wz * ni[0]) * t_st
+    bz = ni[2]
+    ax, ay, az = a
+    if gp.swing == "semicircle":
+        th = math.pi * u
+        k = 0.5 * (1.0 - math.cos(th))
+        f[0] = ax + (bx - ax) * k
+        f[1] = ay + (by - ay) * k
+        f[2] = az + (bz - az) * u + h * math.sin(th)
+        return
+    if gp.control == "paper":
+        p1x, p1y = ax + 0.25 * (bx - ax), ay + 0.25 * (by - ay)
+        p2x, p2y = ax + 0.75 * (bx - ax), ay + 0.75 * (by - ay)
+    else:
+        k = gp.t_swing / 3.0          # P1 = P0 + v0 T/3, P2 = P3 - v3 T/3, v = -(v + w x p)
+        p1x = ax - k * (vx - wz * ay)
+        p1y = ay - k * (vy + wz * ax)
+        p2x = bx + k * (vx - wz * by)
+        p2y = by + k * (vy + wz * bx)
+    lift = bezier.INNER_HEIGHT * h
+    p1z = az + (bz - az) * (1.0 / 3.0) + lift
+    p2z = az + (bz - az) * (2.0 / 3.0) + lift
+    w = 1.0 - u
+    b0, b1, b2, b3 = w * w * w, 3.0 * u * w * w, 3.0 * u * u * w, u * u * u
+    f[0] = b0 * ax + b1 * p1x + b2 * p2x + b3 * bx
+    f[1] = b0 * ay + b1 * p1y + b2 * p2y + b3 * by
+    f[2] = b0 * az + b1 * p1z + b2 * p2z + b3 * bz
 
 
 def touchdown_points(gp: GaitParams, vx: float, vy: float, wz: float) -> np.ndarray:

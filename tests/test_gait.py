@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from hexapod.firmware_py import gait, kinematics, stability
+from hexapod.firmware_py import bezier, gait, kinematics, stability
 
 DT = 0.01
 
@@ -200,3 +200,31 @@ def test_five_leg_needs_a_leg(robot):
 def test_tripod_walk_is_within_joint_limits(robot, tripod):
     feet, stance, _, _, _ = run(tripod, (0.0, 0.12, 0.0), 600, stop_after=400)
     assert all(kinematics.legs_ik(robot, f).all_ok for f in feet)
+
+
+@pytest.mark.parametrize("swing,control", [("bezier", "matched"), ("bezier", "paper"),
+                                           ("semicircle", "matched")])
+def test_gait_swing_points_equal_the_reference_curves(robot, swing, control):
+    gp = dataclasses.replace(gait.GaitParams.from_config(robot, kind="tripod", swing=swing),
+                             control=control)
+    gs = gait.init_gait(gp)
+    vx, vy, wz = 0.02, 0.08, 0.2
+    checked = 0
+    for k in range(400):
+        feet, stance = gait.step(gp, gs, vx, vy, wz, DT)
+        if k < 150:
+            continue                       # ramp done
+        for i in np.flatnonzero(~stance):
+            u = ((gs.phase - gp.offsets[i]) % 1.0) / gp.swing_fraction
+            p0 = gs.p0[i][None]
+            p3 = gait.touchdown_points(gp, gs.vx, gs.vy, gs.wz)[i][None]
+            if swing == "semicircle":
+                ref = bezier.swing_semicircle(p0, p3, gp.height, np.array([u]))
+            else:
+                v0 = gait.stance_velocity(gs.vx, gs.vy, gs.wz, p0[0])[None]
+                v3 = gait.stance_velocity(gs.vx, gs.vy, gs.wz, p3[0])[None]
+                ref = bezier.swing_bezier(p0, p3, gp.height, np.array([u]), gp.t_swing, v0, v3,
+                                          control)
+            assert np.allclose(feet[i], ref[0], atol=1e-12)
+            checked += 1
+    assert checked > 100
