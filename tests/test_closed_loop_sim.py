@@ -87,5 +87,10 @@ def test_stops_on_the_neutral_footholds(robot):
     assert res["states"][-1] == "ready"
     s = res["sim"]
     assert min(res["true"]) > 0.0
-    # standing: all six feet down again
-    assert s.truth.foot_contacts().sum() >= 5
+    # standing: the gait reports six feet down on their neutral footholds, and the
+    # true feet are all at ground level (flat floor: same height within a few mm;
+    # the touch sensors flicker on lightly loaded feet, so heights are used)
+    st = res["stats"]
+    assert st.final_state == "ready"
+    z = s.truth.foot_positions()[:, 2]
+    assert z.max() - z.min() < 0.004, z
