@@ -81,7 +81,9 @@ def open_hardware_hal(cfg, port: Optional[str] = None, calibration: Optional[Cal
         for e in emulators:
             e.stop()
         raise
-    return Hal(clock=clock, servos=servos, imu=imu, battery=MutoBattery(board))
+    battery = MutoBattery(board, background=True)
+    servos.on_close.append(battery.close)     # Hal.close() closes servos and imu only
+    return Hal(clock=clock, servos=servos, imu=imu, battery=battery)
 
 
 def check_board_offsets(board: MutoBoard, cal: Calibration) -> Dict[int, Any]:

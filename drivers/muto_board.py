@@ -172,10 +172,16 @@ class JointCodec:
 
 
 class MutoBoard:
-    """One connection to the baseboard. Thread-safe (one transaction at a time).
+    """One connection to the baseboard. Thread-safe.
 
     ``transport_factory()`` opens a ``Transport`` (default: pyserial on
     ``cfg.board.port``); it is called again to reconnect after a failure.
+
+    Locking: writes (and the connection state) take ``_lock`` only for the
+    time of the write; a read request holds ``_read_lock`` while it waits for
+    the reply but releases ``_lock`` after sending, so a battery poll running
+    in another thread never delays the control loop's servo updates by the
+    board's reply latency (tens of ms).
     """
 
     def __init__(self, cfg, port: Optional[str] = None,
@@ -192,6 +198,7 @@ class MutoBoard:
             self.port, b.baudrate, b.write_timeout, b.low_latency))
         self._clock, self._sleep = clock, sleep
         self._lock = threading.RLock()
+        self._read_lock = threading.Lock()
         self._transport: Optional[Transport] = None
         self._last_attempt = -math.inf
         self.last_error: Optional[str] = None
@@ -232,15 +239,16 @@ class MutoBoard:
         assert self._transport is not None
         return self._transport
 
-    def _fail(self, exc: BaseException) -> BusError:
-        self.last_error = str(exc)
-        if self._transport is not None:
-            try:
-                self._transport.close()
-            except Exception:  # noqa: BLE001 - the device is gone anyway
-                pass
-            self._transport = None
-            self.stats["disconnects"] += 1
+    def _fail(self, exc: BaseException, tr: Optional[Transport] = None) -> BusError:
+        with self._lock:
+            self.last_error = str(exc)
+            if self._transport is not None and (tr is None or tr is self._transport):
+                try:
+                    self._transport.close()
+                except Exception:  # noqa: BLE001 - the device is gone anyway
+                    pass
+                self._transport = None
+                self.stats["disconnects"] += 1
         return BusError("muto board on %s: %s (disconnected; will try to reopen)"
                         % (self.port, exc))
 
@@ -305,13 +313,17 @@ class MutoBoard:
                 timeout: Optional[float] = None) -> bytes:
         """Send a read request and return the reply's DATA (INS 0x12, same ADDR)."""
         timeout = self.read_timeout if timeout is None else timeout
-        with self._lock:
-            tr = self._ensure()
-            try:
-                tr.reset_input()
-                self.decoder.reset()
-                tr.write(P.read_request(addr, param))
+        with self._read_lock:
+            with self._lock:
+                tr = self._ensure()
+                try:
+                    tr.reset_input()
+                    self.decoder.reset()
+                    tr.write(P.read_request(addr, param))
+                except OSError as exc:     # TransportError included
+                    raise self._fail(exc, tr) from None
                 self.stats["bytes_written"] += 9
+            try:
                 deadline = self._clock() + timeout
                 while True:
                     left = deadline - self._clock()
@@ -325,10 +337,8 @@ class MutoBoard:
                             self.stats["replies"] += 1
                             return fr.data
                         self.stats["unsolicited"] += 1
-            except TransportError as exc:
-                raise self._fail(exc) from None
-            except OSError as exc:
-                raise self._fail(exc) from None
+            except OSError as exc:         # TransportError included
+                raise self._fail(exc, tr) from None
             self.stats["timeouts"] += 1
             raise BusError("muto board on %s: no valid reply to read 0x%02X within %.0f ms"
                            % (self.port, addr, timeout * 1e3))
@@ -379,6 +389,7 @@ class MutoServoBus(ServoBus):
         self.codec = JointCodec(cfg, calibration)
         self.safe_pose = safe_pose
         self.last_command_deg: Optional[np.ndarray] = None
+        self.on_close: List[Callable[[], None]] = []    # e.g. stop the battery poller first
 
     def write_joint_targets(self, q: np.ndarray, move_time: float) -> BusWriteResult:
         data, cmd, clamped, t = self.codec.encode_update(q, move_time)
@@ -400,6 +411,11 @@ class MutoServoBus(ServoBus):
 
     def close(self) -> None:
         """Stop firmware gaits, optionally move to ``safe_pose`` (1 s), release the port."""
+        for fn in self.on_close:
+            try:
+                fn()
+            except Exception:  # noqa: BLE001 - closing must go on
+                pass
         try:
             if self.board.connected:
                 self.board.stop()
@@ -412,10 +428,18 @@ class MutoServoBus(ServoBus):
 
 
 class MutoBattery(Battery):
-    """Battery voltage from the board (0x01), read at most every ``min_interval`` s."""
+    """Battery voltage from the board (0x01), read at most every ``min_interval`` s.
+
+    ``background=True`` (what the hardware HAL uses) polls in a daemon thread,
+    so ``voltage()`` never waits for the board's reply inside a control tick;
+    otherwise ``voltage()`` reads synchronously when the last read is older
+    than ``min_interval``. Either way ``None`` means "not known right now"
+    (no successful read within ``max_age``); failed reads are counted in
+    ``errors`` -- a dead link is reported by the servo bus.
+    """
 
     def __init__(self, board: MutoBoard, min_interval: float = 1.0, max_age: float = 5.0,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, background: bool = False):
         self.board = board
         self.min_interval, self.max_age = min_interval, max_age
         self._clock = clock
@@ -423,19 +447,40 @@ class MutoBattery(Battery):
         self._t_value = -math.inf
         self._t_try = -math.inf
         self.errors = 0
+        self._stop = threading.Event()
+        self._thread: Optional[threading.Thread] = None
+        if background:
+            self._thread = threading.Thread(target=self._poll, name="muto-battery", daemon=True)
+            self._thread.start()
+
+    def _read_now(self) -> None:
+        self._t_try = self._clock()
+        try:
+            v = self.board.read_battery_voltage()
+        except BusError:
+            self.errors += 1   # the servo bus reports the fault; here: "not known"
+            return
+        self._value, self._t_value = v, self._clock()
+
+    def _poll(self) -> None:
+        while not self._stop.is_set():
+            self._read_now()
+            self._stop.wait(self.min_interval)
 
     def voltage(self) -> Optional[float]:
         now = self._clock()
-        if now - self._t_try >= self.min_interval:
-            self._t_try = now
-            try:
-                self._value = self.board.read_battery_voltage()
-                self._t_value = now
-            except BusError:
-                self.errors += 1   # the servo bus reports the fault; here: "not known"
+        if self._thread is None and now - self._t_try >= self.min_interval:
+            self._read_now()
+            now = self._clock()
         if self._value is not None and now - self._t_value <= self.max_age:
             return self._value
         return None
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+            self._thread = None
 
 
 def open_board(cfg, port: Optional[str] = None, calibration: Optional[Calibration] = None

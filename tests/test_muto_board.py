@@ -365,3 +365,26 @@ def test_fast_leg_frame_encoder_matches_reference_builder(seed):
     ref = b"".join(P.leg_frame(b + 1, by_id[3 * b + 1], by_id[3 * b + 2], by_id[3 * b + 3], t)
                    for b in range(6))
     assert codec.encode_degrees(cmd, t) == ref
+
+
+def test_background_battery_poll_does_not_hold_the_bus_during_its_wait(emu):
+    cfg = variant(hardware__board__inter_frame_gap_s=0.0, hardware__board__read_timeout_s=2.0)
+    board = MutoBoard(cfg, port=emu.device)
+    bus = MutoServoBus(cfg, board)
+    emu.reply_delay = 0.5                      # a slow board reply
+    bat = MutoBattery(board, min_interval=10.0, max_age=30.0, background=True)
+    try:
+        deadline = time.monotonic() + 2
+        while not any(fr.ins == P.INS_READ for fr in list(emu.log)):
+            assert time.monotonic() < deadline
+            time.sleep(0.005)
+        # the poller now waits for its reply; a servo update must go out regardless
+        assert bus.write_joint_targets(np.zeros((6, 3)), 0.01).bytes_written == 84
+        assert bat.voltage() is None           # the reply has not arrived yet
+        while bat.voltage() is None:
+            assert time.monotonic() < deadline + 2
+            time.sleep(0.01)
+        assert bat.voltage() == pytest.approx(0.9 * 8.4)
+        assert emu.wait_frames(7)
+    finally:
+        bat.close()
