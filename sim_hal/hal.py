@@ -185,6 +185,7 @@ class SimHal:
         self._s_touch = np.array([sadr("%s_touch" % leg.name) for leg in cfg.geometry.legs])
         self._gain0 = m.actuator_gainprm[:, 0].copy()
         self._bias0 = m.actuator_biasprm[:, :3].copy()
+        self._damp0 = m.dof_damping[self._vadr].copy()
         self._torque = np.ones(18, bool)
         # command pipeline: pending (apply_time, q, move_time); active interpolation
         self._pending: List[Tuple[float, np.ndarray, float]] = []
@@ -275,6 +276,7 @@ class SimHal:
         on = self._torque
         m.actuator_gainprm[:, 0] = np.where(on, self._gain0, 0.0)
         m.actuator_biasprm[:, :3] = np.where(on[:, None], self._bias0, 0.0)
+        m.dof_damping[self._vadr] = np.where(on, self._damp0, self.params.torque_off_damping)
 
     # ------------------------------------------------------------- stepping
     def _apply_due(self) -> None:

@@ -68,7 +68,8 @@ def robot_xml(cfg, params: SimParams) -> str:
     kp = cfg.servos.stall_torque / math.radians(params.servo_saturation_error_deg)
     damping = cfg.servos.stall_torque / cfg.servos.no_load_speed
     tau = cfg.servos.stall_torque
-    lim = np.degrees(cfg.joint_limits)
+    lim = np.degrees(cfg.joint_limits)                         # command (ctrl) range
+    stops = lim + np.array([-1.0, 1.0]) * params.mechanical_margin_deg   # hard stops
     bx, by, bz = (float(v) for v in m.body_size)
     ib = [m.body * (by * by + bz * bz) / 12, m.body * (bx * bx + bz * bz) / 12,
           m.body * (bx * bx + by * by) / 12]
@@ -88,21 +89,21 @@ def robot_xml(cfg, params: SimParams) -> str:
         out.append('<body name="%s_coxa" pos="%s" quat="%s">' % (n, _f(leg.hip), _quat_z(leg.yaw)))
         out.append('<inertial pos="%s" mass="%.10g" diaginertia="%s"/>'
                    % (_f([g.coxa / 2, 0, 0]), m.coxa, _f(_rod_inertia(m.coxa, g.coxa, 0.015, 0))))
-        out.append('<joint name="%s_coxa" axis="0 0 1" range="%s"/>' % (n, _f(lim[0])))
+        out.append('<joint name="%s_coxa" axis="0 0 1" range="%s"/>' % (n, _f(stops[0])))
         out.append('<geom type="capsule" fromto="0 0 0 %.10g 0 0" size="0.013" '
                    'rgba="0.2 0.2 0.22 1" contype="1" conaffinity="0" mass="0"/>' % g.coxa)
         out.append('<body name="%s_femur" pos="%.10g 0 0">' % (n, g.coxa))
         out.append('<inertial pos="%s" mass="%.10g" diaginertia="%s"/>'
                    % (_f([g.femur / 2, 0, 0]), m.femur,
                       _f(_rod_inertia(m.femur, g.femur, 0.015, 0))))
-        out.append('<joint name="%s_femur" axis="0 1 0" range="%s"/>' % (n, _f(lim[1])))
+        out.append('<joint name="%s_femur" axis="0 1 0" range="%s"/>' % (n, _f(stops[1])))
         out.append('<geom type="capsule" fromto="0 0 0 %.10g 0 0" size="0.011" '
                    'rgba="0.75 0.75 0.78 1" contype="1" conaffinity="0" mass="0"/>' % g.femur)
         out.append('<body name="%s_tibia" pos="%.10g 0 0">' % (n, g.femur))
         out.append('<inertial pos="%s" mass="%.10g" diaginertia="%s"/>'
                    % (_f([0, 0, -g.tibia / 2]), m.tibia,
                       _f(_rod_inertia(m.tibia, g.tibia, 0.01, 2))))
-        out.append('<joint name="%s_tibia" axis="0 -1 0" range="%s"/>' % (n, _f(lim[2])))
+        out.append('<joint name="%s_tibia" axis="0 -1 0" range="%s"/>' % (n, _f(stops[2])))
         out.append('<geom type="capsule" fromto="0 0 0 0 0 %.10g" size="0.008" '
                    'rgba="0.2 0.45 0.8 1" contype="1" conaffinity="0" mass="0"/>'
                    % (-(g.tibia - 2 * r_foot)))
@@ -120,7 +121,7 @@ def robot_xml(cfg, params: SimParams) -> str:
         for j in range(3):
             jn = joint_name(leg.name, j)
             act.append('<position name="%s" joint="%s" kp="%.10g" forcerange="%.10g %.10g" '
-                       'ctrlrange="%s"/>' % (jn, jn, kp, -tau, tau, _f(lim[j])))
+                       'ctrlrange="%s"/>' % (jn, jn, kp, -tau, tau, _f(cfg.joint_limits[j])))
     sens = ['<accelerometer name="accel" site="imu"/>', '<gyro name="gyro" site="imu"/>',
             '<magnetometer name="mag" site="imu"/>', '<framequat name="orientation" '
             'objtype="site" objname="imu"/>']

@@ -34,6 +34,11 @@ class SimParams:
     armature: float = 0.005
     # Gear-train Coulomb friction, N m.
     frictionloss: float = 0.03
+    # Joint damping with torque off (motor open circuit: no back-EMF braking), N m s/rad.
+    torque_off_damping: float = 0.02
+    # The config joint limits are the controller's (vendor software) limits: the
+    # bus clamps every command to them. The mechanical hard stops are wider.
+    mechanical_margin_deg: float = 20.0
     # Servos move linearly to a new target over the commanded move_time.
     servo_interpolation: bool = True
     # --- realism (on by default; SimHal(realism=False) turns them off) ---
