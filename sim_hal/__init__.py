@@ -7,9 +7,15 @@
 
 Importing this package does not import mujoco; constructing a ``SimHal`` does.
 """
-from .hal import SimHal
-from .params import SimParams
-from .terrain import TERRAIN_NAMES, Terrain, make_terrain
+import os
+
+# Offscreen rendering without a display: MuJoCo reads MUJOCO_GL when it is imported.
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
+
+from .hal import SimHal  # noqa: E402
+from .params import SimParams  # noqa: E402
+from .terrain import TERRAIN_NAMES, Terrain, make_terrain  # noqa: E402
 
 
 __all__ = ["SimHal", "SimParams", "TERRAIN_NAMES", "Terrain", "make_terrain"]
