@@ -120,6 +120,9 @@ gait:
   failed_leg: -1          # leg index marked failed (-1: none): five-leg gait, leg parked
   five_leg_shift_mm: 35   # five-leg gait: body shifted away from the failed leg
   five_leg_park_lift_mm: 60   # five-leg gait: failed foot parked this far above ground
+  stance_height_mm: 0     # body height while standing/walking, same foot radius; 0: the
+                          # standing pose (~94 mm). Taller gives the femur room to lift the
+                          # feet and tilt the body together (see firmware_py/controller.py)
 
 posture:
   controller: fuzzy       # fuzzy | baseline (fixed-gain PD) | off

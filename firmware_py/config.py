@@ -122,6 +122,7 @@ SCHEMA = Map({
         "failed_leg": (Int(lo=-1, hi=5), -1),
         "five_leg_shift_mm": (Num(lo=0, hi=200), 35.0),
         "five_leg_park_lift_mm": (Num(lo=0, hi=200), 60.0),
+        "stance_height_mm": (Num(lo=0, hi=500), 0.0),
     }),
     "posture": Map({
         "controller": Str(("fuzzy", "baseline", "off")),
@@ -277,6 +278,7 @@ class GaitConfig:
     failed_leg: int = -1              # leg marked failed (-1 none): five-leg gait
     five_leg_shift: float = 0.035     # m, body shift away from the failed leg
     five_leg_park_lift: float = 0.06  # m, parked failed foot above the ground
+    stance_height: float = 0.0        # m, body height of the stance (0: the standing pose)
 
 
 @dataclass(frozen=True)
@@ -488,7 +490,8 @@ def _build(d: Dict[str, Any], source: str) -> RobotConfig:
                         max_yaw_rate=ga["max_yaw_rate_dps"] * deg, accel=ga["accel_mps2"],
                         bezier_control=ga["bezier_control"], yaw_accel=ga["yaw_accel_dps2"] * deg,
                         failed_leg=ga["failed_leg"], five_leg_shift=ga["five_leg_shift_mm"] * mm,
-                        five_leg_park_lift=ga["five_leg_park_lift_mm"] * mm),
+                        five_leg_park_lift=ga["five_leg_park_lift_mm"] * mm,
+                        stance_height=ga["stance_height_mm"] * mm),
         posture=PostureConfig(
             controller=p["controller"],
             levels={k: tuple(float(x) for x in v) for k, v in p["levels"].items()},

@@ -90,6 +90,14 @@ class ControllerParams:
         self.gait_kind = gait_kind
         self.q_stand = kinematics.standing_joint_angles(cfg)
         self.feet_stand = kinematics.standing_feet(cfg)
+        height = float(getattr(cfg.gait, "stance_height", 0.0))
+        if height > 0.0:
+            self.feet_stand[:, 2] = -height
+            ik = kinematics.legs_ik(cfg, self.feet_stand)
+            if not ik.all_ok:
+                raise ValueError("gait.stance_height_mm: %.1f mm cannot be reached by the legs "
+                                 "at the standing foot radius" % (height * 1e3))
+            self.q_stand = ik.angles
         feet_sit = self.feet_stand.copy()
         feet_sit[:, 2] = -cfg.loop.sit_ride_height
         self.q_sit = kinematics.legs_ik(cfg, feet_sit).angles

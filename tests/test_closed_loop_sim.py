@@ -94,3 +94,27 @@ def test_stops_on_the_neutral_footholds(robot):
     assert st.final_state == "ready"
     z = s.truth.foot_positions()[:, 2]
     assert z.max() - z.min() < 0.004, z
+
+
+@pytest.mark.slow
+def test_taller_stance_lets_posture_control_work_while_walking(robot):
+    """At the vendor pose the femur headroom goes to the swing; 115 mm frees some for tilt."""
+    from hexapod.firmware_py.config import load_yaml_dict, parse_robot_config
+    d = load_yaml_dict()
+    d["gait"]["stance_height_mm"] = 115
+    cfg = parse_robot_config(d)
+    pitch = {}
+    for ctrl in ("fuzzy", "off"):
+        sim = SimHal(cfg, terrain="pitch-4/12", seed=0, realism=True, initial="standing")
+        seen = []
+
+        def on_tick(rec, state, sim=sim, seen=seen):
+            if rec["state"] == "walking":
+                seen.append(sim.truth.body_angles()[0])
+        loop.run(sim.hal, cfg, lambda t: Command(vy=0.1), 10.0, on_tick=on_tick,
+                 controller=ctrl)
+        assert not sim.truth.fallen()
+        pitch[ctrl] = float(np.mean(seen[300:]))
+    slope = math.atan(4.0 / 12.0)
+    assert abs(pitch["off"] - slope) < math.radians(1.5)       # body follows the roof
+    assert pitch["fuzzy"] < pitch["off"] - math.radians(2.0)   # compensation levels it
