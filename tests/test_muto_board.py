@@ -295,7 +295,7 @@ def test_emulate_board_command_runs_until_interrupted(tmp_path):
         assert board.read_battery_percent() == 90
         MutoServoBus(cfg, board).write_joint_targets(np.zeros((6, 3)), 0.01)
         board.close()
-        time.sleep(0.1)
+        time.sleep(0.5)                        # let the emulator thread take the frames
     finally:
         p.send_signal(signal.SIGINT)
         out, err = p.communicate(timeout=10)
