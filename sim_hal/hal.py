@@ -244,6 +244,9 @@ class SimHal:
         n = int(round(self.params.settle_time / m.opt.timestep))
         if n > 0:
             mj.mj_step(m, d, nstep=n)
+        if d.warning[self._warn_bad].number or d.warning[self._warn_badv].number:
+            raise SimulationError("physics diverged while placing the robot on %s"
+                                  % self.terrain.name)
         d.time = 0.0
         mj.mj_forward(m, d)
         self.steps = 0

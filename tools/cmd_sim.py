@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     driver = make_driver(args, cfg, sim)
     log = TruthLog()
     log.record(sim, force=True)
-    video = sim.video_writer(args.video, fps=args.fps) if args.video else None
+    video = sim.video_writer(args.video, fps=args.fps, width=640, height=480) if args.video else None
     quiet = args.json
 
     def progress(t, s):
