@@ -77,6 +77,29 @@ class Sample(NamedTuple):
     voltage: Optional[float] = None            # V, or None
 
 
+def sitting_pose(cfg, feet_stand: np.ndarray) -> np.ndarray:
+    """(6, 3) joint angles with the body at ``cfg.loop.sit_ride_height``.
+
+    The feet keep their standing direction from the hip and move outward just
+    as far as needed for the joints to reach (the femur cannot rise more than
+    45 deg, so a low body needs the feet further out).
+    """
+    hips = cfg.geometry.hips
+    base = np.array(feet_stand, float)
+    d = base[:, :2] - hips[:, :2]
+    best = None
+    for k in range(0, 41):
+        feet = base.copy()
+        feet[:, :2] = hips[:, :2] + d * (1.0 + 0.025 * k)
+        feet[:, 2] = -cfg.loop.sit_ride_height
+        ik = kinematics.legs_ik(cfg, feet)
+        if ik.all_ok:
+            return ik.angles
+        if best is None:
+            best = ik.angles
+    return best
+
+
 class ControllerParams:
     """Everything derived once from the config (shared, read-only)."""
 
@@ -98,9 +121,7 @@ class ControllerParams:
                 raise ValueError("gait.stance_height_mm: %.1f mm cannot be reached by the legs "
                                  "at the standing foot radius" % (height * 1e3))
             self.q_stand = ik.angles
-        feet_sit = self.feet_stand.copy()
-        feet_sit[:, 2] = -cfg.loop.sit_ride_height
-        self.q_sit = kinematics.legs_ik(cfg, feet_sit).angles
+        self.q_sit = sitting_pose(cfg, self.feet_stand)
         self.cog = tuple(float(v) for v in cfg.mass.cog_offset)
         self.stand_speed = cfg.loop.stand_joint_speed
         self.cal_timeout = cfg.loop.calibration_timeout

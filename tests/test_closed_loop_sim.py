@@ -118,3 +118,30 @@ def test_taller_stance_lets_posture_control_work_while_walking(robot):
     slope = math.atan(4.0 / 12.0)
     assert abs(pitch["off"] - slope) < math.radians(1.5)       # body follows the roof
     assert pitch["fuzzy"] < pitch["off"] - math.radians(2.0)   # compensation levels it
+
+
+@pytest.mark.slow
+def test_stand_up_from_sitting_walk_and_sit_down_on_a_roof(robot):
+    sim = SimHal(robot, terrain="pitch-4/12", seed=0, realism=True, initial="sitting")
+    q0 = sim.hal.servos.read_joint_positions()
+    states, targets = [], []
+    writes = []
+    real_write = sim.hal.servos.write_joint_targets
+
+    def spy(q, move_time):
+        writes.append(np.array(q, float))
+        return real_write(q, move_time)
+    sim.hal.servos.write_joint_targets = spy
+
+    def source(t):
+        return Command(vy=0.1) if t < 3.0 else Command(mode="sit")
+    st = loop.run(sim.hal, robot, source, 15.0, on_tick=lambda r, s: states.append(r["state"]))
+    order = [x for i, x in enumerate(states) if i == 0 or states[i - 1] != x]
+    assert order == ["calibrating", "standing_up", "ready", "walking", "sitting", "disarmed"]
+    assert not sim.truth.fallen() and not st.faults
+    q = np.array(writes)
+    # the stand-up ramp starts from the read-back joints (bus resolution 1 deg) ...
+    assert np.abs(q[0] - q0).max() <= math.radians(1.0) + 1e-9
+    # ... and no commanded joint ever jumps (swing included)
+    assert np.abs(np.diff(q, axis=0)).max() < math.radians(3.0)
+    assert sim.truth.height_above_surface() < 0.05
