@@ -178,23 +178,33 @@ def five_leg_footholds(cfg, neutral: np.ndarray, failed_leg: int,
     """Neutral footholds for the five working legs and the parked foot of the failed one.
 
     The working feet move ``shift`` metres toward the failed leg's hip in the
-    body frame (= the body and its CoG move away from the failed corner); the
-    failed foot is pulled in toward its hip and lifted ``park_lift`` above the
-    ground (``cfg.gait.five_leg_shift`` / ``five_leg_park_lift``).
+    body frame (= the body and its CoG move away from the failed corner). The
+    failed foot is parked ``park_lift`` above its neutral foothold with the
+    femur raised to 2 deg short of its limit (the only way to get real
+    clearance: at the standing radius the femur limit allows ~19 mm), which
+    puts it further out from the hip (``cfg.gait.five_leg_shift`` /
+    ``five_leg_park_lift``).
     """
+    from . import kinematics
     g = cfg.gait
     if shift is None:
         shift = float(getattr(g, "five_leg_shift", 0.035))
     lift = float(getattr(g, "five_leg_park_lift", 0.06))
-    hip = np.array(cfg.geometry.legs[failed_leg].hip, float)
+    geo = cfg.geometry
+    hip = np.array(geo.legs[failed_leg].hip, float)
     d = hip[:2] / max(float(np.hypot(hip[0], hip[1])), 1e-9)
     out = np.array(neutral, float)
     out[:, 0] += shift * d[0]
     out[:, 1] += shift * d[1]
-    n = np.array(neutral[failed_leg], float)
-    park = n.copy()
-    park[:2] = hip[:2] + 0.6 * (n[:2] - hip[:2])
-    park[2] = n[2] + lift
+    lim = cfg.joint_limits
+    qf = float(lim[1, 0]) + math.radians(2.0)            # femur raised (negative = up)
+    z_target = float(neutral[failed_leg][2]) + lift - float(hip[2])
+    sin_t = (z_target - geo.femur * math.sin(-qf)) / geo.tibia
+    phi_t = math.asin(max(-1.0, min(1.0, sin_t)))
+    qt = min(float(lim[2, 1]), max(float(lim[2, 0]), phi_t + qf + 0.5 * math.pi))
+    q = np.zeros((6, 3))
+    q[failed_leg] = (0.0, qf, qt)
+    park = kinematics.legs_fk(cfg, q)[failed_leg]
     out[failed_leg] = park
     return out, park
 

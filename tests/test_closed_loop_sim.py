@@ -145,3 +145,30 @@ def test_stand_up_from_sitting_walk_and_sit_down_on_a_roof(robot):
     # ... and no commanded joint ever jumps (swing included)
     assert np.abs(np.diff(q, axis=0)).max() < math.radians(3.0)
     assert sim.truth.height_above_surface() < 0.05
+
+
+@pytest.mark.slow
+def test_five_leg_gait_after_a_leg_is_marked_failed(robot):
+    sim = SimHal(robot, terrain="flat", seed=0, realism=True, initial="standing")
+    fail = Command(mode="fail_leg", leg=1)
+    recs, true_margin, pos = [], [], []
+
+    def source(t):
+        return fail if 2.0 < t < 2.05 else Command(vy=0.06)
+
+    def on_tick(rec, state):
+        recs.append(rec)
+        if rec["state"] in ("walking", "ready", "five_leg_transition"):
+            true_margin.append(stability.stability_margin(
+                sim.truth.foot_positions(), rec["stance"], np.eye(3), sim.truth.cog()))
+            pos.append(sim.truth.body_position().copy())
+    st = loop.run(sim.hal, robot, source, 16.0, on_tick=on_tick)
+    states = [r["state"] for r in recs]
+    assert "five_leg_transition" in states and st.final_state == "walking"
+    assert not sim.truth.fallen() and not st.faults
+    assert min(true_margin) > 0.0
+    after = [r for r in recs if r["failed_leg"] == 1 and r["state"] == "walking"]
+    assert len(after) > 500 and not any(r["stance"][1] for r in after)
+    assert sim.truth.foot_positions()[1, 2] > 0.03        # the failed foot is up, parked
+    d = np.array(pos[-1]) - np.array(pos[0])
+    assert d[1] > 0.7
