@@ -28,7 +28,8 @@ from typing import Any, List, Optional, Tuple, Union
 import numpy as np
 
 from hexapod.firmware_py import kinematics as kin
-from hexapod.hal import Battery, BusWriteResult, Clock, Hal, Imu, ImuSample, ServoBus
+from hexapod.hal import (Battery, BusError, BusWriteResult, Clock, Hal, Imu, ImuError, ImuSample,
+                         ServoBus)
 
 from .model import build_model, joint_name
 from .params import SimParams
@@ -56,9 +57,13 @@ class SimServoBus(ServoBus):
     def __init__(self, sim: "SimHal"):
         self._sim = sim
         self.writes = 0
+        self.fail_next = 0          # tests: the next N writes raise BusError
 
     def write_joint_targets(self, q: np.ndarray, move_time: float) -> BusWriteResult:
         sim = self._sim
+        if self.fail_next > 0:
+            self.fail_next -= 1
+            raise BusError("simulated bus: injected failure")
         q = np.array(q, dtype=float)
         if q.shape != (6, 3) or not np.all(np.isfinite(q)):
             raise ValueError("joint targets must be a finite (6, 3) array, got %r" % (q,))
@@ -99,12 +104,16 @@ class SimImu(Imu):
         self._last: Optional[ImuSample] = None
         self._last_k = -1
         self.reads = 0
+        self.fail_next = 0          # tests: the next N reads raise ImuError
 
     def read(self) -> ImuSample:
         sim = self._sim
         p = sim.params
         t = sim.data.time
         self.reads += 1
+        if self.fail_next > 0:
+            self.fail_next -= 1
+            raise ImuError("simulated imu: injected failure")
         if sim.realism and p.imu_sample_hold:
             k = int(math.floor(t / self._period + 1e-6))
             if k == self._last_k and self._last is not None:
@@ -262,7 +271,8 @@ class SimHal:
     def _start_ramp(self, q: np.ndarray, move_time: float) -> None:
         d = self.data
         if self.params.servo_interpolation and move_time > self.model.opt.timestep * 1.5:
-            self._ramp = (d.time, move_time, d.ctrl.copy(), q.copy())
+            a = d.ctrl.copy()
+            self._ramp = (d.time, move_time, a, q - a, q.copy())
         else:
             self._ramp = None
             d.ctrl[:] = q
@@ -293,29 +303,43 @@ class SimHal:
         mj = self._mj
         m, d = self.model, self.data
         dt = m.opt.timestep
+        step = mj.mj_step
         while True:
-            self._apply_due()
-            remaining = deadline - d.time
-            n = int(math.ceil(remaining / dt - 1e-6))
+            if self._pending:
+                self._apply_due()
+            n = int(math.ceil((deadline - d.time) / dt - 1e-6))
             if n <= 0:
-                return
+                break
             if self._ramp is not None:
-                t0, mt, a, b = self._ramp
+                t0, mt, a, delta, b = self._ramp
                 s = (d.time + dt - t0) / mt    # set point reached at the end of this step
                 if s >= 1.0:
                     d.ctrl[:] = b
                     self._ramp = None
                 else:
-                    d.ctrl[:] = a + (b - a) * s
+                    d.ctrl[:] = a + delta * s
                 n = 1
             if self._pending:
                 k = int(math.ceil((self._pending[0][0] - d.time) / dt - 1e-6))
                 n = max(1, min(n, k))
-            mj.mj_step(m, d, nstep=n)
+            step(m, d, n)
             self.steps += n
-            if d.warning[self._warn_bad].number or d.warning[self._warn_badv].number:
-                raise SimulationError("physics diverged at t=%.4f s (NaN / huge accelerations); "
-                                      "the timestep is too large for these settings" % d.time)
+        if d.warning[self._warn_bad].number or d.warning[self._warn_badv].number:
+            raise SimulationError("physics diverged at t=%.4f s (NaN / huge accelerations); "
+                                  "the timestep is too large for these settings" % d.time)
+
+    # ------------------------------------------------------------- disturbances
+    def push(self, force: Any, torque: Any = (0.0, 0.0, 0.0)) -> None:
+        """Apply a world-frame force (N) and torque (N m) at the body CoM until changed.
+
+        ``push((0, 0, 0))`` removes it. For robustness tests (a gust, a bump).
+        """
+        f = np.asarray(force, float)
+        tq = np.asarray(torque, float)
+        if f.shape != (3,) or tq.shape != (3,) or not np.all(np.isfinite(np.r_[f, tq])):
+            raise ValueError("push: force and torque must be finite 3-vectors")
+        self.data.xfrc_applied[self._torso, :3] = f
+        self.data.xfrc_applied[self._torso, 3:] = tq
 
     def step_seconds(self, seconds: float) -> None:
         self.advance_to(self.data.time + seconds)

@@ -91,6 +91,9 @@ def test_ground_truth_at_rest(robot):
     assert np.all(np.abs(tr.joint_torques()) < robot.servos.stall_torque)
     cog = tr.cog()
     assert cog[2] > feet[:, 2].max() and not tr.fallen()
+    # the roof's friction is the one used (priority), not the max of the pair
+    fr = [sim.data.contact[i].friction[0] for i in range(sim.data.ncon)]
+    assert len(fr) >= 6 and np.allclose(fr, sim.terrain.friction)
     assert tr.power() < 0.05
 
 
@@ -178,3 +181,21 @@ def test_bad_arguments(robot):
         SimHal(robot, terrain="moon")
     with pytest.raises(ValueError, match="initial"):
         SimHal(robot, initial="lying")
+
+
+def test_fault_injection_and_push(robot):
+    from hexapod.hal import BusError, ImuError
+    sim = SimHal(robot, terrain="flat", seed=0)
+    sim.hal.servos.fail_next = 1
+    with pytest.raises(BusError):
+        sim.hal.servos.write_joint_targets(kin.standing_joint_angles(robot), 0.01)
+    sim.hal.imu.fail_next = 1
+    with pytest.raises(ImuError):
+        sim.hal.imu.read()
+    sim.hal.imu.read()
+    x0 = sim.truth.body_position()[0]
+    sim.push((15.0, 0.0, 0.0))
+    sim.step_seconds(0.3)
+    assert sim.truth.body_position()[0] > x0 + 0.002      # pushed to the right (+x)
+    sim.push((0.0, 0.0, 0.0))
+    assert not sim.truth.fallen()
