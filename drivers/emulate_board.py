@@ -75,6 +75,11 @@ class BoardEmulator:
         self._stop = threading.Event()
         self._thread: Optional[threading.Thread] = None
         self._frame_event = threading.Condition(self._lock)
+        # unplug() is carried out by the emulator thread itself: closing the master while
+        # the thread sits in select() would keep the pty alive until select returns
+        self._wake_r, self._wake_w = os.pipe()
+        self._unplug_req = threading.Event()
+        self._unplug_done = threading.Event()
         self._plug()
 
     # ----------------------------------------------------------------- lifecycle
@@ -115,6 +120,13 @@ class BoardEmulator:
                 os.unlink(self.link)
             except OSError:
                 pass
+        for fd in (self._wake_r, self._wake_w):
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self._wake_r = self._wake_w = -1
 
     close = stop
 
@@ -135,7 +147,19 @@ class BoardEmulator:
             self._master = self._slave = -1
 
     def unplug(self) -> None:
-        """The USB device disappears: the host's open port fails, the link vanishes."""
+        """The USB device disappears: the host's open port fails, the link vanishes.
+
+        Returns once the pty is really gone (the host's next write fails).
+        """
+        if self._thread is not None and self._thread.is_alive():
+            self._unplug_done.clear()
+            self._unplug_req.set()
+            os.write(self._wake_w, b"x")
+            if self._unplug_done.wait(2.0):
+                return
+        self._do_unplug()
+
+    def _do_unplug(self) -> None:
         with self._lock:
             self._close_fds()
             if self.link:
@@ -157,14 +181,21 @@ class BoardEmulator:
     # ----------------------------------------------------------------- io
     def _run(self) -> None:
         while not self._stop.is_set():
+            if self._unplug_req.is_set():
+                self._unplug_req.clear()
+                self._do_unplug()
+                self._unplug_done.set()
             fd = self._master
             if fd < 0:
                 time.sleep(0.005)
                 continue
             try:
-                r, _, _ = select.select([fd], [], [], 0.02)
+                r, _, _ = select.select([fd, self._wake_r], [], [], 0.02)
             except (OSError, ValueError):
                 time.sleep(0.005)
+                continue
+            if self._wake_r in r:
+                os.read(self._wake_r, 64)
                 continue
             if not r:
                 continue
