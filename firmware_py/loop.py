@@ -11,7 +11,7 @@ Timing (``RateLoop``)
     each tick (wake-up time minus its deadline) goes into a histogram
     (``JITTER_BINS_US``).
 
-Controller loop (``run``)
+Controller loop (``HalController`` one tick, ``run`` the whole session)
     Reads the IMU, battery and (while disarmed/calibrating) the joint
     positions through the HAL, calls ``controller.step``, writes the 18 joint
     targets with ``move_time = period`` and switches torque when the state
@@ -125,6 +125,101 @@ class RateLoop:
         return st
 
 
+class HalController:
+    """One controller tick through the HAL: read sensors, ``controller.step``, write servos.
+
+    ``tick(now, dt)`` does one full tick (any scheduler may call it: ``RateLoop``
+    here, or a simulator's own loop; ``dt=None`` measures it from the previous
+    call). Until the controller is ``ready`` it arms itself (``auto_arm``) and
+    ignores the command source; from then on ``command_source(t_since_ready)``
+    is asked every tick and its commands are stamped with the current clock
+    time (a source says only what it wants now).
+
+    name = "controller" (for run summaries); ``state`` is the ControllerState;
+    ``t_ready``, ``imu_errors``, ``bus_errors``, ``compute_max`` and ``record``
+    (the last telemetry record, with ``compute_s``) are public.
+    """
+
+    name = "controller"
+
+    def __init__(self, hal, cfg, command_source: Callable[[float], Optional[Command]],
+                 controller: Optional[str] = None, swing: Optional[str] = None,
+                 gait_kind: Optional[str] = None, state: Optional[ctl.ControllerState] = None,
+                 on_tick: Optional[Callable[[Dict[str, Any], Any], None]] = None,
+                 auto_arm: bool = True):
+        self.hal = hal
+        self.period = cfg.dt
+        self.command_source = command_source
+        self.on_tick = on_tick
+        self.state = state if state is not None else ctl.init_controller(cfg, controller, swing,
+                                                                         gait_kind)
+        self.t_ready: Optional[float] = None
+        self.imu_errors = self.bus_errors = 0
+        self.compute_max = 0.0
+        self.record: Optional[Dict[str, Any]] = None
+        self._torque: Optional[bool] = None
+        self._bus_ok = True
+        self._armed = not auto_arm
+        self._prev: Optional[float] = None
+
+    def tick(self, now: float, dt: Optional[float] = None) -> Dict[str, Any]:
+        hal, s = self.hal, self.state
+        if dt is None:
+            dt = 0.0 if self._prev is None else now - self._prev
+        self._prev = now
+        try:
+            imu = hal.imu.read()
+        except HalError:
+            imu = None
+            self.imu_errors += 1
+        try:
+            volts = hal.battery.voltage()
+        except HalError:
+            volts = None
+        joints = None
+        if s.mode in (ctl.DISARMED, ctl.CALIBRATING):
+            try:
+                joints = hal.servos.read_joint_positions()
+            except HalError:
+                joints = None
+        sample = ctl.Sample(t=now, imu=imu, bus_ok=self._bus_ok, joints=joints, voltage=volts)
+        if self.t_ready is None:
+            cmd = None
+            if not self._armed:
+                cmd = Command(mode="arm", t=now)
+                self._armed = True
+        else:
+            cmd = self.command_source(now - self.t_ready)
+            if cmd is not None and cmd.t != now:
+                cmd = Command(vx=cmd.vx, vy=cmd.vy, yaw_rate=cmd.yaw_rate, mode=cmd.mode, t=now,
+                              ttl=cmd.ttl, leg=cmd.leg)
+        c0 = time.perf_counter()
+        _, targets, rec = ctl.step(s, sample, cmd, dt)
+        rec["compute_s"] = time.perf_counter() - c0
+        if rec["compute_s"] > self.compute_max:
+            self.compute_max = rec["compute_s"]
+        torque = rec["torque"]
+        try:
+            if torque != self._torque:
+                # at start-up the torque state is unknown: never switch a standing
+                # robot off just because the controller begins disarmed
+                if torque or self._torque is not None:
+                    hal.servos.set_torque(torque)
+                self._torque = torque
+            if torque:
+                hal.servos.write_joint_targets(targets, self.period)
+            self._bus_ok = True
+        except HalError:
+            self._bus_ok = False
+            self.bus_errors += 1
+        if self.t_ready is None and s.mode == ctl.READY:
+            self.t_ready = now
+        self.record = rec
+        if self.on_tick is not None:
+            self.on_tick(rec, s)
+        return rec
+
+
 def run(hal, cfg, command_source: Callable[[float], Optional[Command]], duration: float,
         on_tick: Optional[Callable[[Dict[str, Any], Any], None]] = None,
         arm_timeout: float = 30.0, controller: Optional[str] = None,
@@ -143,72 +238,22 @@ def run(hal, cfg, command_source: Callable[[float], Optional[Command]], duration
     The loop stops early if the controller ends up disarmed after being ready,
     or with a latched fault before ready.
     """
-    period = cfg.dt
-    loop = RateLoop(hal.clock, period)
+    loop = RateLoop(hal.clock, cfg.dt)
     st = loop.stats
-    s = state if state is not None else ctl.init_controller(cfg, controller, swing, gait_kind)
-    box = {"torque": None, "bus_ok": True, "t_ready": None, "armed": False}
-    perf = time.perf_counter
+    hc = HalController(hal, cfg, command_source, controller, swing, gait_kind, state, on_tick)
+    s = hc.state
 
     def tick(now: float, dt: float) -> bool:
-        try:
-            imu = hal.imu.read()
-        except HalError:
-            imu = None
-            st.imu_errors += 1
-        try:
-            volts = hal.battery.voltage()
-        except HalError:
-            volts = None
-        joints = None
-        if s.mode in (ctl.DISARMED, ctl.CALIBRATING):
-            try:
-                joints = hal.servos.read_joint_positions()
-            except HalError:
-                joints = None
-        sample = ctl.Sample(t=now, imu=imu, bus_ok=box["bus_ok"], joints=joints, voltage=volts)
-        if box["t_ready"] is None:
-            cmd = None
-            if not box["armed"]:
-                cmd = Command(mode="arm", t=now)
-                box["armed"] = True
-        else:
-            cmd = command_source(now - box["t_ready"])
-            if cmd is not None and cmd.t != now:
-                cmd = Command(vx=cmd.vx, vy=cmd.vy, yaw_rate=cmd.yaw_rate, mode=cmd.mode, t=now,
-                              ttl=cmd.ttl, leg=cmd.leg)
-        c0 = perf()
-        _, targets, rec = ctl.step(s, sample, cmd, dt)
-        c1 = perf()
-        rec["compute_s"] = c1 - c0
-        if rec["compute_s"] > st.compute_max:
-            st.compute_max = rec["compute_s"]
-        torque = rec["torque"]
-        try:
-            if torque != box["torque"]:
-                if torque or box["torque"] is not None:
-                    hal.servos.set_torque(torque)
-                box["torque"] = torque
-            if torque:
-                hal.servos.write_joint_targets(targets, period)
-            box["bus_ok"] = True
-        except HalError:
-            box["bus_ok"] = False
-            st.bus_errors += 1
-        if box["t_ready"] is None and s.mode == ctl.READY:
-            box["t_ready"] = now
-            st.t_ready = now
-        if on_tick is not None:
-            on_tick(rec, s)
-        if box["t_ready"] is None:
-            if s.sup.latched or now - st.t_start > arm_timeout:
-                return False
-            return True
+        hc.tick(now, dt)
+        if hc.t_ready is None:
+            return not (s.sup.latched or now - st.t_start > arm_timeout)
         if s.mode == ctl.DISARMED:
             return False
-        return now - box["t_ready"] < duration
+        return now - hc.t_ready < duration
 
     loop.run(tick)
     st.final_state = s.mode
     st.faults = s.decision.faults
+    st.t_ready = hc.t_ready
+    st.imu_errors, st.bus_errors, st.compute_max = hc.imu_errors, hc.bus_errors, hc.compute_max
     return st

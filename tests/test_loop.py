@@ -104,3 +104,18 @@ def test_run_survives_bus_errors_and_the_supervisor_disarms(robot):
     assert st.final_state == "disarmed"
     assert "bus" in st.faults
     assert not hal.servos.torque.any()
+
+
+def test_hal_controller_can_be_driven_by_another_scheduler(robot):
+    hal = fake_hal()
+    hc = loop.HalController(hal, robot, lambda t: Command(vy=0.08))
+    t = 0.0
+    dts = []
+    for _ in range(600):
+        rec = hc.tick(t)                  # dt measured from the previous call
+        dts.append(rec["dt"])
+        t += 0.01
+        hal.clock.sleep_until(t)
+    assert dts[0] == 0.0 and np.allclose(dts[1:], 0.01)
+    assert hc.t_ready is not None and hc.record["state"] == "walking"
+    assert len(hal.servos.writes) > 0
