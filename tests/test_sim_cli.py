@@ -33,6 +33,8 @@ def test_bench_sim_json(capsys):
         assert rep[case]["sim_s"] == pytest.approx(0.5)
         assert rep[case]["sim_s_per_wall_s"] > 0
     assert "open-loop" in rep["walking"]["driver"]
+    closed = rep["walking_controller"]
+    assert "skipped" in closed or closed["sim_s"] >= 0.5
 
 
 def test_png_and_video(tmp_path):

@@ -105,6 +105,34 @@ def _time_case(cfg, terrain: str, driver_factory, duration: float, seed: int) ->
     }
 
 
+def _time_controller(cfg, terrain: str, duration: float, seed: int) -> dict:
+    """Closed loop with the real controller (firmware_py.loop.run): arm, stand, walk at 0.1 m/s."""
+    from hexapod.firmware_py import loop
+    from hexapod.firmware_py.commands import Command
+    from hexapod.sim_hal import SimHal
+    sim = SimHal(cfg, terrain=terrain, seed=seed, realism=True)
+    p0 = sim.truth.body_position()
+    t0 = sim.time
+    w0, c0 = time.perf_counter(), time.process_time()
+    st = loop.run(sim.hal, cfg, lambda t: Command(vy=0.1), duration)
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    p1 = sim.truth.body_position()
+    sim_s = sim.time - t0
+    return {
+        "terrain": terrain,
+        "driver": "controller (firmware_py.loop.run, Command(vy=0.1))",
+        "sim_s": round(sim_s, 4),
+        "wall_s": round(wall, 4),
+        "cpu_s": round(cpu, 4),
+        "sim_s_per_wall_s": round(sim_s / wall, 2),
+        "sim_s_per_cpu_s": round(sim_s / cpu, 2) if cpu > 0 else None,
+        "physics_steps": sim.steps,
+        "fell": sim.truth.fallen(),
+        "forward_progress_m": round(float(p1[1] - p0[1]), 4),
+        "final_state": getattr(st, "final_state", None),
+    }
+
+
 def run_sim(args: argparse.Namespace) -> int:
     import os
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -125,6 +153,10 @@ def run_sim(args: argparse.Namespace) -> int:
         walk = _time_case(cfg, args.terrain, TripodOpenLoop, args.duration, args.seed)
     except ValueError as exc:
         raise CommandError(str(exc))
+    try:
+        closed = _time_controller(cfg, args.terrain, args.duration, args.seed)
+    except ImportError as exc:       # controller not available in this tree
+        closed = {"skipped": "controller not importable: %s" % exc}
     rep = {
         "benchmark": "sim",
         "mujoco": mujoco.__version__,
@@ -138,15 +170,20 @@ def run_sim(args: argparse.Namespace) -> int:
         "target_sim_s_per_wall_s": 25.0,
         "standing": stand,
         "walking": walk,
-        "note": "walking uses an open-loop tripod joint trajectory through the HAL until "
-                "the controller is wired in",
+        "walking_controller": closed,
+        "note": "'walking' drives an open-loop tripod joint trajectory through the HAL (physics "
+                "cost only); 'walking_controller' runs the real controller closed loop "
+                "(arm, stand up, walk at 0.1 m/s), sim time including the stand-up",
     }
     if args.json:
         print(json.dumps(rep, indent=2))
     else:
-        for k in ("standing", "walking"):
+        for k in ("standing", "walking", "walking_controller"):
             c = rep[k]
-            print("%-8s %-12s %6.1f sim s / wall s  (%.1f s in %.2f s wall, fell=%s)"
+            if "skipped" in c:
+                print("%-18s skipped: %s" % (k, c["skipped"]))
+                continue
+            print("%-18s %-12s %6.1f sim s / wall s  (%.1f s in %.2f s wall, fell=%s)"
                   % (k, c["terrain"], c["sim_s_per_wall_s"], c["sim_s"], c["wall_s"], c["fell"]))
         print(rep["note"])
     return 0
