@@ -6,6 +6,8 @@ import time
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hexapod.drivers import muto_protocol as P
 from hexapod.drivers.calibration import Calibration
@@ -388,3 +390,27 @@ def test_background_battery_poll_does_not_hold_the_bus_during_its_wait(emu):
         assert emu.wait_frames(7)
     finally:
         bat.close()
+
+
+@settings(max_examples=80)
+@given(zero=st.lists(st.floats(-5, 5), min_size=18, max_size=18),
+       sign=st.lists(st.sampled_from([-1, 1]), min_size=18, max_size=18),
+       q=st.lists(st.floats(-4, 4), min_size=18, max_size=18))
+def test_commands_never_leave_limits_and_clamps_are_reported(zero, sign, q):
+    z = np.array(zero).reshape(6, 3)
+    sg = np.array(sign).reshape(6, 3)
+    joints = ("coxa", "femur", "tibia")
+    cfg = variant(servos__zero_deg={j: z[:, k].tolist() for k, j in enumerate(joints)},
+                  servos__sign={j: sg[:, k].tolist() for k, j in enumerate(joints)})
+    codec = JointCodec(cfg)
+    q = np.array(q).reshape(6, 3)
+    cmd, clamped = codec.model_to_command(q)
+    back = codec.command_to_model(cmd)
+    lo, hi = codec.lim_lo, codec.lim_hi
+    assert np.all(np.abs(cmd) <= 90)                                  # command range, int8
+    assert np.all(back >= lo - 1e-9) and np.all(back <= hi + 1e-9)    # never past a joint limit
+    outside = (q < lo) | (q > hi)
+    assert np.all(clamped[outside])                                    # every clamp reported
+    # unclamped joints: the quantisation error is at most one degree step
+    free = ~clamped
+    assert np.all(np.abs(np.degrees(back - q))[free] <= 1.0 + 1e-9)
