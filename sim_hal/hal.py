@@ -58,6 +58,9 @@ class SimServoBus(ServoBus):
         self._sim = sim
         self.writes = 0
         self.fail_next = 0          # tests: the next N writes raise BusError
+        lim = np.array(sim.cfg.limits_per_joint, float)
+        self._lo, self._hi = lim[..., 0].copy(), lim[..., 1].copy()
+        self._res = float(sim.cfg.servos.resolution)
 
     def write_joint_targets(self, q: np.ndarray, move_time: float) -> BusWriteResult:
         sim = self._sim
@@ -65,20 +68,21 @@ class SimServoBus(ServoBus):
             self.fail_next -= 1
             raise BusError("simulated bus: injected failure")
         q = np.array(q, dtype=float)
-        if q.shape != (6, 3) or not np.all(np.isfinite(q)):
+        if q.shape != (6, 3) or not np.isfinite(q).all():
             raise ValueError("joint targets must be a finite (6, 3) array, got %r" % (q,))
         if not math.isfinite(move_time) or move_time < 0:
             raise ValueError("move_time must be a finite number >= 0 s, got %r" % (move_time,))
-        lim = sim.cfg.limits_per_joint
-        lo, hi = lim[..., 0], lim[..., 1]
+        lo, hi = self._lo, self._hi
         clamped = (q < lo) | (q > hi)
-        q = np.clip(q, lo, hi)
+        np.clip(q, lo, hi, out=q)
         if sim.quantise:
-            res = sim.cfg.servos.resolution
-            q = np.clip(np.round(q / res) * res, lo, hi)
+            res = self._res
+            q = np.round(q * (1.0 / res))
+            q *= res
+            np.clip(q, lo, hi, out=q)
         self.writes += 1
-        sim._command(q, float(move_time))
-        return BusWriteResult(clamped=clamped, commanded_rad=q.copy(), bytes_written=0,
+        sim._command(q.ravel(), float(move_time))
+        return BusWriteResult(clamped=clamped, commanded_rad=q, bytes_written=0,
                               info={"apply_time": sim.data.time + sim.latency})
 
     def set_torque(self, enabled: bool, joint: Optional[Tuple[int, int]] = None) -> None:
@@ -262,7 +266,7 @@ class SimHal:
 
     # ------------------------------------------------------------- commands
     def _command(self, q: np.ndarray, move_time: float) -> None:
-        q = q.ravel()
+        q = q.copy()          # the caller keeps BusWriteResult.commanded_rad
         if self.latency > 0:
             self._pending.append((self.data.time + self.latency, q, move_time))
         else:
