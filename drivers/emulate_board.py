@@ -21,6 +21,8 @@ Fault injection (attributes, change them at any time):
 * ``unsolicited_before_reply`` -- send an unsolicited 0x12 packet before each reply
 * ``send_unsolicited()``, ``send_garbage(n)`` -- push bytes right now
 * ``unplug()`` / ``replug()``
+* ``paused`` -- stop reading from the pty (the host's writes back up until its
+  write timeout, like a board that stopped draining its UART)
 
 The emulator holds commands as the board would: angles outside -90..90
 degrees, leg numbers outside 1..6 or ids outside 1..18 are counted in
@@ -66,6 +68,7 @@ class BoardEmulator:
         self.reply_delay = 0.0
         self.corrupt_replies = 0
         self.unsolicited_before_reply = False
+        self.paused = False
         self._rng = random.Random(seed)
         self._lock = threading.RLock()
         self._decoder = P.StreamDecoder(accept_ins=(P.INS_WRITE, P.INS_READ))
@@ -186,7 +189,7 @@ class BoardEmulator:
                 self._do_unplug()
                 self._unplug_done.set()
             fd = self._master
-            if fd < 0:
+            if fd < 0 or self.paused:
                 time.sleep(0.005)
                 continue
             try:

@@ -414,3 +414,17 @@ def test_commands_never_leave_limits_and_clamps_are_reported(zero, sign, q):
     # unclamped joints: the quantisation error is at most one degree step
     free = ~clamped
     assert np.all(np.abs(np.degrees(back - q))[free] <= 1.0 + 1e-9)
+
+
+def test_write_timeout_is_a_bus_error_but_not_a_disconnect(emu, cfg):
+    board = MutoBoard(cfg, port=emu.device)
+    bus = MutoServoBus(cfg, board)
+    emu.paused = True                          # the board stops draining its input
+    q = np.zeros((6, 3))
+    with pytest.raises(BusError, match="timeout"):
+        for _ in range(20000):                 # fill the pty buffer
+            bus.write_joint_targets(q, 0.01)
+    assert board.connected
+    emu.paused = False
+    time.sleep(0.2)
+    assert board.read_battery_percent() == 90  # the link works again
