@@ -238,3 +238,10 @@ def test_noise_free_stuck_value_trips_the_stale_check():
         imu.read()
     with pytest.raises(ImuError, match="unchanged for 5 reads"):
         imu.read()
+
+
+def test_missing_i2c_bus_is_a_clear_error():
+    d = copy.deepcopy(load_yaml_dict())
+    d["hardware"]["imu"]["i2c_bus"] = 250
+    with pytest.raises(ImuError, match="cannot open I2C bus /dev/i2c-250"):
+        make_imu(parse_robot_config(d))
