@@ -123,6 +123,8 @@ gait:
   stance_height_mm: 0     # body height while standing/walking, same foot radius; 0: the
                           # standing pose (~94 mm). Taller gives the femur room to lift the
                           # feet and tilt the body together (see firmware_py/controller.py)
+  heading_hold_gain: 1.0  # 1/s: hold the heading (estimated yaw) while walking straight
+                          # with no yaw rate commanded; 0 = off
 
 posture:
   controller: fuzzy       # fuzzy | baseline (fixed-gain PD) | off

@@ -123,6 +123,7 @@ SCHEMA = Map({
         "five_leg_shift_mm": (Num(lo=0, hi=200), 35.0),
         "five_leg_park_lift_mm": (Num(lo=0, hi=200), 60.0),
         "stance_height_mm": (Num(lo=0, hi=500), 0.0),
+        "heading_hold_gain": (Num(lo=0, hi=100), 1.0),
     }),
     "posture": Map({
         "controller": Str(("fuzzy", "baseline", "off")),
@@ -279,6 +280,7 @@ class GaitConfig:
     five_leg_shift: float = 0.035     # m, body shift away from the failed leg
     five_leg_park_lift: float = 0.06  # m, parked failed foot above the ground
     stance_height: float = 0.0        # m, body height of the stance (0: the standing pose)
+    heading_hold_gain: float = 1.0    # 1/s, yaw correction while walking straight (0: off)
 
 
 @dataclass(frozen=True)
@@ -491,7 +493,8 @@ def _build(d: Dict[str, Any], source: str) -> RobotConfig:
                         bezier_control=ga["bezier_control"], yaw_accel=ga["yaw_accel_dps2"] * deg,
                         failed_leg=ga["failed_leg"], five_leg_shift=ga["five_leg_shift_mm"] * mm,
                         five_leg_park_lift=ga["five_leg_park_lift_mm"] * mm,
-                        stance_height=ga["stance_height_mm"] * mm),
+                        stance_height=ga["stance_height_mm"] * mm,
+                        heading_hold_gain=ga["heading_hold_gain"]),
         posture=PostureConfig(
             controller=p["controller"],
             levels={k: tuple(float(x) for x in v) for k, v in p["levels"].items()},

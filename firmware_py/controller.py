@@ -127,6 +127,7 @@ class ControllerParams:
         self.cal_timeout = cfg.loop.calibration_timeout
         self.ttl = cfg.loop.command_ttl
         self.crouch_drop = cfg.loop.crouch_drop
+        self.heading_gain = float(getattr(cfg.gait, "heading_hold_gain", 0.0))
         self._boxes: Dict[Any, Tuple[float, float, float, float]] = {}
         self.gp = self.gait_params(cfg.gait.failed_leg)
         self.comp_box(self.gp)
@@ -194,7 +195,7 @@ class ControllerState:
     __slots__ = ("params", "mode", "t", "att", "post", "gp", "gs", "sup", "decision", "q_cmd",
                  "ramp_q0", "ramp_q1", "ramp_T", "ramp_t", "crouch", "comp_rx", "comp_ry",
                  "pivot", "margin", "ik_ok", "last_cmd", "cal_t", "trans_from", "trans_to",
-                 "trans_stage", "trans_t", "ticks", "stance")
+                 "trans_stage", "trans_t", "ticks", "stance", "heading_ref")
 
     def __init__(self, params: ControllerParams, q_initial: Optional[np.ndarray] = None):
         p = params
@@ -223,6 +224,7 @@ class ControllerState:
         self.trans_t = 0.0
         self.ticks = 0
         self.stance = np.ones(6, bool)
+        self.heading_ref: Optional[float] = None
 
     def copy(self) -> "ControllerState":
         c = ControllerState.__new__(ControllerState)
@@ -393,6 +395,7 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
         if s.mode == FIVE_LEG_TRANSITION:
             feet, stance = _five_leg_transition(s, dt)
         else:
+            wz = _heading_hold(s, vx, vy, wz)
             want = vx != 0.0 or vy != 0.0 or wz != 0.0
             if s.mode == READY and want:
                 # walking needs swing headroom: first bring the compensation into
@@ -426,8 +429,31 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
         "faults": dec.faults if len(s.sup.latched) == len(dec.latched)
         else tuple(sorted(set(dec.faults) | set(s.sup.latched))), "failed_leg": s.gp.failed_leg,
         "calibrated": att.calibrated, "converged": att.converged,
+        "heading_ref": s.heading_ref,
     }
     return s, targets, record
+
+
+def _heading_hold(s: ControllerState, vx: float, vy: float, wz: float) -> float:
+    """Yaw rate that holds the heading while walking straight (no yaw rate commanded).
+
+    The reference is the estimated yaw (gyro-integrated, or magnetometer) when
+    a straight walk begins; any commanded yaw rate, or standing, releases it.
+    Bumps and slips otherwise turn the robot (33 deg over 1 m on ``rough``) --
+    on a roof a slow turn walks it off the side. Gain ``cfg.gait.heading_hold_gain``
+    (1/s, 0 = off); the correction is limited to half the yaw-rate limit.
+    """
+    k = s.params.heading_gain
+    if k <= 0.0 or wz != 0.0 or (vx == 0.0 and vy == 0.0):
+        s.heading_ref = None
+        return wz
+    yaw = attitude.yaw(s.att)
+    if s.heading_ref is None:
+        s.heading_ref = yaw
+        return 0.0
+    err = (s.heading_ref - yaw + math.pi) % (2.0 * math.pi) - math.pi
+    lim = 0.5 * s.gp.max_yaw_rate
+    return max(-lim, min(lim, k * err))
 
 
 def _in_box(s: ControllerState) -> bool:

@@ -172,3 +172,19 @@ def test_five_leg_gait_after_a_leg_is_marked_failed(robot):
     assert sim.truth.foot_positions()[1, 2] > 0.03        # the failed foot is up, parked
     d = np.array(pos[-1]) - np.array(pos[0])
     assert d[1] > 0.7
+
+
+@pytest.mark.slow
+def test_heading_hold_keeps_the_robot_straight_on_rough_roof(robot):
+    from hexapod.firmware_py.config import load_yaml_dict, parse_robot_config
+    final = {}
+    for gain in (1.0, 0.0):
+        d = load_yaml_dict()
+        d["gait"]["heading_hold_gain"] = gain
+        cfg = parse_robot_config(d)
+        sim = SimHal(cfg, terrain="rough", seed=0, realism=True, initial="standing")
+        loop.run(sim.hal, cfg, lambda t: Command(vy=0.1), 18.0)
+        assert not sim.truth.fallen()
+        final[gain] = abs(sim.truth.body_angles()[2])
+    assert final[0.0] > math.radians(20.0)        # the bumps turn an unheld robot
+    assert final[1.0] < math.radians(5.0)         # the hold brings it back

@@ -171,3 +171,27 @@ def test_record_has_the_telemetry(robot):
     for key in ("state", "phase", "stance", "comp_rx", "comp_ry", "margin", "ik_ok", "pitch",
                 "roll", "faults", "action", "torque"):
         assert key in rec
+
+
+@pytest.mark.parametrize("gain", [1.0, 0.0])
+def test_heading_hold_turns_against_a_yaw_disturbance(robot, gain):
+    from hexapod.firmware_py.config import load_yaml_dict, parse_robot_config
+    d = load_yaml_dict()
+    d["gait"]["heading_hold_gain"] = gain
+    cfg = parse_robot_config(d)
+    drv = Driver(cfg)
+    drv.tick(Command(mode="arm", t=drv.t))
+    drv.until("ready")
+    walk = Command(vy=0.1, t=drv.t, ttl=100.0)
+    drv.tick(walk, n=20)
+    spin = ImuSample(t=0.0, accel=np.array([0.0, 0.0, G]), gyro=np.array([0.0, 0.0, 0.05]))
+    drv.tick(walk, imu=spin, n=200)          # the body turns left (slip): 0.05 rad/s
+    wz = drv.recs[-1]["twist"][2]
+    if gain > 0:
+        assert wz < -0.03                    # turning back right
+        assert drv.recs[-1]["heading_ref"] is not None
+    else:
+        assert wz == 0.0
+    # a commanded yaw rate releases the hold
+    drv.tick(Command(vy=0.1, yaw_rate=0.2, t=drv.t, ttl=100.0), n=5)
+    assert drv.recs[-1]["heading_ref"] is None
