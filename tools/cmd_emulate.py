@@ -58,6 +58,11 @@ def run_board(args: argparse.Namespace) -> int:
     emu.unsolicited_before_reply = args.unsolicited
     emu.reply_delay = args.delay
     emu.drop_replies = args.drop
+    import signal
+
+    def _terminate(signum, frame):   # SIGTERM (systemd, timeout): clean up like Ctrl-C
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, _terminate)
     emu.start()
     print("muto board emulator on %s%s" % (emu.port, (" (link %s)" % args.link) if args.link
                                               else ""))
