@@ -21,7 +21,8 @@ State machine (``state.mode``)::
 * calibrating: the robot must stand still; ``attitude.start_gyro_calibration``
   runs; arming requires ``calibrated and converged``.
 * standing_up: a joint-space ramp from the joint positions read back from the
-  bus (``sample.joints``), or else from the last commanded pose, to the
+  bus (``sample.joints``), or else from the last commanded pose (at boot: the
+  sitting pose, or ``init_controller(q_initial=...)``), to the
   standing pose; smoothstep profile whose peak joint speed is
   ``cfg.loop.stand_joint_speed`` -- never a jump.
 * ready: six feet on the neutral footholds, posture control active.
@@ -208,7 +209,8 @@ class ControllerState:
         self.gs = gait.init_gait(p.gp)
         self.sup = supervisor.init_supervisor(p.sp, p.gp.failed_leg)
         self.decision = supervisor.Decision(supervisor.NONE, (), (), p.gp.failed_leg)
-        self.q_cmd = np.array(p.q_stand if q_initial is None else q_initial, float)
+        # last commanded pose; with no read-back at boot the robot is assumed sat down
+        self.q_cmd = np.array(p.q_sit if q_initial is None else q_initial, float)
         self.ramp_q0 = self.q_cmd.copy()
         self.ramp_q1 = self.q_cmd.copy()
         self.ramp_T = self.ramp_t = 0.0

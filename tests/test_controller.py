@@ -195,3 +195,14 @@ def test_heading_hold_turns_against_a_yaw_disturbance(robot, gain):
     # a commanded yaw rate releases the hold
     drv.tick(Command(vy=0.1, yaw_rate=0.2, t=drv.t, ttl=100.0), n=5)
     assert drv.recs[-1]["heading_ref"] is None
+
+
+def test_without_read_back_the_stand_up_starts_from_the_sitting_pose(robot):
+    d = Driver(robot, joints=None)
+    d.tick(Command(mode="arm", t=d.t))
+    d.until("standing_up")
+    k0 = len(d.targets) - 1
+    d.until("ready")
+    q = np.array(d.targets[k0 - 1:])
+    assert np.allclose(q[0], d.s.params.q_sit)
+    assert np.abs(np.diff(q, axis=0)).max() <= robot.loop.stand_joint_speed * robot.dt * 1.0001
