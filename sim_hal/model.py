@@ -155,7 +155,7 @@ def build_xml(cfg, terrain: Terrain, params: SimParams) -> str:
     return """<mujoco model="%(name)s">
 <compiler angle="degree" autolimits="true"/>
 <option timestep="%(dt).10g" integrator="%(integ)s" solver="%(solver)s" cone="%(cone)s" impratio="%(imp).10g"
-        iterations="%(it)d" ls_iterations="%(ls)d" tolerance="%(tol).10g" magnetic="%(mag)s"/>
+        iterations="%(it)d" ls_iterations="%(ls)d" tolerance="%(tol).10g" ls_tolerance="%(lstol).10g" magnetic="%(mag)s"/>
 <visual><global offwidth="1280" offheight="720"/><quality shadowsize="2048"/>
 <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/></visual>
 <asset>
@@ -179,7 +179,7 @@ def build_xml(cfg, terrain: Terrain, params: SimParams) -> str:
 </sensor>
 </mujoco>
 """ % dict(name=cfg.name, dt=params.timestep, solver=params.solver, integ=params.integrator, cone=params.cone,
-           imp=params.impratio, it=params.solver_iterations, tol=params.tolerance, ls=params.ls_iterations,
+           imp=params.impratio, it=params.solver_iterations, tol=params.tolerance, lstol=params.ls_tolerance, ls=params.ls_iterations,
            mag=_f(params.magnetic_field_ut), defaults=defaults, terrain=terrain_xml(terrain),
            body=body, act=act, sens=sens)
 

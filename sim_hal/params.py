@@ -26,6 +26,7 @@ class SimParams:
     solver_iterations: int = 100    # MuJoCo defaults; fewer line-search iterations diverged
     ls_iterations: int = 50
     tolerance: float = 1e-8
+    ls_tolerance: float = 0.01
     # --- servo model ---------------------------------------------------
     # Position loop gain: the servo reaches stall torque at this position
     # error (hobby bus servos are proportional with a small dead band).

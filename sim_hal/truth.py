@@ -75,6 +75,19 @@ class Truth:
         """(6,) bool: the foot touches something with more than the contact threshold."""
         return self.foot_touch() > self._sim.params.contact_threshold
 
+    def foot_clearance(self) -> np.ndarray:
+        """(6,) gap between each foot sphere and the surface under it, m (about 0 in contact).
+
+        Measured along the local surface normal from the analytic terrain
+        (bumps and steps: the vertical gap times the cosine of the slope).
+        Steadier than the touch sensors for a foot that carries almost no load.
+        """
+        s = self._sim
+        f = self.foot_positions()
+        z = s.terrain.height(f[:, 0], f[:, 1])
+        cos = np.array([s.terrain.normal(x, y)[2] for x, y in f[:, :2]])
+        return (f[:, 2] - z) * cos - s.cfg.geometry.foot_radius
+
     def foot_forces(self) -> np.ndarray:
         """(6, 3) total contact force the environment exerts on each foot, world, N."""
         mj = self._mj

@@ -87,6 +87,7 @@ def test_ground_truth_at_rest(robot):
     surface = sim.terrain.height(feet[:, 0], feet[:, 1])
     r = robot.geometry.foot_radius / math.cos(math.atan(4 / 12))   # vertical offset of a sphere centre
     assert feet[:, 2] - surface == pytest.approx(np.full(6, r), abs=5e-4)
+    assert np.all(np.abs(tr.foot_clearance()) < 5e-4)
     assert np.abs(tr.joint_positions() - kin.standing_joint_angles(robot)).max() < math.radians(1)
     assert np.all(np.abs(tr.joint_torques()) < robot.servos.stall_torque)
     cog = tr.cog()
