@@ -52,3 +52,9 @@ def test_png_and_video(tmp_path):
     assert img.ndim == 3 and img.shape[2] in (3, 4) and img.std() > 5
     frames = imageio.mimread(gif)
     assert len(frames) >= 2
+
+
+def test_sim_tripod_driver_walks_forward(capsys):
+    assert cli.main(["sim", "--driver", "tripod", "--duration", "1.6", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["fell"] is False and rep["forward_progress_m"] > 0.1

@@ -30,8 +30,19 @@ class StandDriver:
         self.hal.servos.write_joint_targets(self.q, self.dt)
 
 
+DRIVERS = ("stand", "tripod")
+
+
 def make_driver(args: argparse.Namespace, cfg, sim):
-    """The per-tick driver (swap here for the real controller)."""
+    """The per-tick driver (swap here for the real controller).
+
+    stand  -- hold the standing pose (default)
+    tripod -- the open-loop tripod joint trajectory of ``hexapod bench sim``
+    """
+    name = getattr(args, "driver", "stand")
+    if name == "tripod":
+        from hexapod.tools.cmd_bench import TripodOpenLoop
+        return TripodOpenLoop(cfg, sim)
     return StandDriver(cfg, sim)
 
 
@@ -81,6 +92,9 @@ def register(sub: "argparse._SubParsersAction") -> None:
     p.add_argument("--duration", type=float, default=10.0, help="simulated seconds (default 10)")
     p.add_argument("--seed", type=int, default=0, help="IMU noise / bias seed")
     p.add_argument("--initial", choices=("standing", "sitting"), default="standing")
+    p.add_argument("--driver", choices=DRIVERS, default="stand",
+                   help="what moves the joints: stand (hold the pose) or tripod (open-loop "
+                        "joint trajectory); default stand")
     p.add_argument("--no-realism", action="store_true",
                    help="no quantisation, bus latency or IMU noise")
     p.add_argument("--video", metavar="PATH", help="write a video (.mp4 or .gif)")
@@ -142,8 +156,10 @@ def run(args: argparse.Namespace) -> int:
         print("sim %s, %.1f s (%s driver), %.1fx real time"
               % (terrain.name, summary["duration_s"], summary["driver"],
                  summary["real_time_factor"] or 0))
-        print("  fell: %s   body displacement %s mm   creep %.2f mm"
-              % (summary["fell"], summary["body_displacement_mm"], summary["creep_mm"]))
+        print("  fell: %s   body displacement %s mm" % (summary["fell"], summary["body_displacement_mm"]))
+        if summary["driver"] == "stand":
+            print("  creep (standing): body %.3f mm, feet %s mm"
+                  % (summary["creep_mm"], summary["foot_creep_mm"]))
         print("  pitch %.2f..%.2f deg   roll %.2f..%.2f deg"
               % (summary["pitch_deg"]["min"], summary["pitch_deg"]["max"],
                  summary["roll_deg"]["min"], summary["roll_deg"]["max"]))
