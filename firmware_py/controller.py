@@ -30,8 +30,13 @@ State machine (``state.mode``)::
   command or a supervisor HOLD ramps down, the feet return to the neutral
   footholds, and only then is the state ``ready`` again.
 * sitting: stop walking, relax the posture compensation, ramp the joints to
-  the sitting pose (standing footprint, body at ``cfg.loop.sit_ride_height``),
-  then disarm (torque off).
+  the sitting pose (body at ``cfg.loop.sit_ride_height``, feet as far out as
+  the joint limits need, ``sitting_pose``), then disarm (torque off).
+* supervisor decisions (``supervisor.py``) are applied every tick: HOLD forces
+  the twist to zero, CROUCH also lowers the body by ``cfg.loop.crouch_drop``,
+  SIT starts sitting, DISARM switches torque off at once.
+* heading hold: walking straight (no yaw rate commanded) the estimated
+  heading at the start of the walk is held (``cfg.gait.heading_hold_gain``).
 * A leg marked failed (``Command(mode="fail_leg")`` or ``cfg.gait.failed_leg``)
   switches to the five-leg gait once the robot is ``ready``: the body first
   shifts away from the failed leg with all six feet down, then the failed foot
@@ -45,7 +50,8 @@ when a stance leg would leave its limits; about 5 deg on a 4/12 roof).
 Walking, it is kept inside ``ControllerParams.comp_box`` -- the tilt at which
 every working leg can still lift its foot h above its neutral foothold
 (+-0.6 deg with h = 15 mm) -- and a walk command waits until the compensation
-has slewed into that box. A taller walking stance would widen it.
+has slewed into that box. A taller stance (``cfg.gait.stance_height_mm``,
+e.g. 115 mm: +-4 deg) widens it.
 
 Targets: (6, 3) model joint angles, rad, always finite and inside the joint
 limits. ``record["torque"]`` says whether the servos should be powered
