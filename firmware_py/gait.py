@@ -165,7 +165,8 @@ class GaitParams:
         yaw_accel = getattr(g, "yaw_accel", None)
         if yaw_accel is None:
             yaw_accel = g.accel / g.max_speed * g.max_yaw_rate
-        return cls(kind=kind, swing=swing or g.swing, control=getattr(g, "bezier_control", "matched"),
+        return cls(kind=kind, swing=swing or g.swing,
+                   control=getattr(g, "bezier_control", "matched"),
                    period=float(g.period), duty=duty, offsets=gait_offsets(kind, failed_leg),
                    height=float(g.swing_height), max_stride=float(g.max_stride),
                    max_speed=float(g.max_speed), max_yaw_rate=float(g.max_yaw_rate),
@@ -402,7 +403,8 @@ def step(gp: GaitParams, gs: GaitState, vx_cmd: float, vy_cmd: float, wz_cmd: fl
     if target_zero and not moving and not any(swing):
         home = True
         for i in range(6):
-            if i != failed and (abs(feet[i][0] - n[i][0]) >= tol or abs(feet[i][1] - n[i][1]) >= tol):
+            if i != failed and (abs(feet[i][0] - n[i][0]) >= tol
+                                or abs(feet[i][1] - n[i][1]) >= tol):
                 home = False
                 break
         if home:

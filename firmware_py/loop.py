@@ -20,7 +20,7 @@ Controller loop (``HalController`` one tick, ``run`` the whole session)
 """
 import math
 import time
-from typing import Any, Callable, Dict, List, Optional
+from typing import Any, Callable, Dict, Optional
 
 from hexapod.hal.errors import HalError
 

@@ -1,7 +1,6 @@
 """Gait: feet-down guarantees, exact stance endpoints, peak height, velocity continuity,
 ramps, stop on the neutral footholds, wave / ripple / five-leg."""
 import dataclasses
-import math
 
 import numpy as np
 import pytest

@@ -4,7 +4,6 @@ import pytest
 
 from hexapod.firmware_py import loop
 from hexapod.firmware_py.commands import Command
-from hexapod.hal.errors import BusError
 from hexapod.hal.fake import FakeClock, fake_hal
 
 P = 0.01
