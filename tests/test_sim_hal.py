@@ -200,3 +200,17 @@ def test_fault_injection_and_push(robot):
     assert sim.truth.body_position()[0] > x0 + 0.002      # pushed to the right (+x)
     sim.push((0.0, 0.0, 0.0))
     assert not sim.truth.fallen()
+
+
+@pytest.mark.parametrize("terrain", ["pitch-2/12", "pitch-4/12", "pitch-20deg", "ridge", "valley",
+                                     "flashing", "rough"])
+def test_every_scene_starts_standing_on_its_surface(robot, terrain):
+    sim = SimHal(robot, terrain=terrain, seed=0)
+    t = sim.terrain
+    p = sim.truth.body_position()
+    assert p[:2] == pytest.approx([t.start[0], t.start[1]], abs=2e-3)
+    assert sim.truth.body_angles()[0] == pytest.approx(t.slope_angle(t.start[1]), abs=math.radians(1))
+    assert np.all(np.abs(sim.truth.foot_clearance()) < 1e-3)
+    hold_standing(sim, 3.0)
+    assert not sim.truth.fallen() and sim.truth.foot_contacts().all()
+    assert np.linalg.norm(sim.truth.body_position() - p) < 1e-3
