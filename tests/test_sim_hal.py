@@ -208,7 +208,11 @@ def test_every_scene_starts_standing_on_its_surface(robot, terrain):
     sim = SimHal(robot, terrain=terrain, seed=0)
     t = sim.terrain
     p = sim.truth.body_position()
-    assert p[:2] == pytest.approx([t.start[0], t.start[1]], abs=2e-3)
+    # the start is the surface point under the body, along the body's -z axis
+    lift = -kin.standing_feet(robot)[:, 2].min() + robot.geometry.foot_radius
+    under = p - sim.truth.body_rotation()[:, 2] * lift
+    sx, sy = t.start[0], t.start[1]
+    assert under == pytest.approx([sx, sy, float(t.height(sx, sy))], abs=2e-3)
     assert sim.truth.body_angles()[0] == pytest.approx(t.slope_angle(t.start[1]), abs=math.radians(1))
     assert np.all(np.abs(sim.truth.foot_clearance()) < 1e-3)
     hold_standing(sim, 3.0)
