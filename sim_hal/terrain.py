@@ -103,7 +103,9 @@ class Terrain:
 
     name: str
     params: Dict[str, Any]
-    start: Tuple[float, float, float]        # x, y, yaw (rad)
+    # x, y, yaw (rad): the surface point the robot stands over (the body sits
+    # on the surface normal through it, parallel to the surface) and its heading
+    start: Tuple[float, float, float]
     goal_y: float
     friction: float
     x_range: Tuple[float, float]             # platform extent across (inf for flat)

@@ -218,3 +218,18 @@ def test_every_scene_starts_standing_on_its_surface(robot, terrain):
     hold_standing(sim, 3.0)
     assert not sim.truth.fallen() and sim.truth.foot_contacts().all()
     assert np.linalg.norm(sim.truth.body_position() - p) < 1e-3
+
+
+def test_servo_speed_is_limited_by_the_no_load_speed(robot):
+    sim = SimHal(robot, terrain="flat", seed=0, realism=False)
+    q = kin.standing_joint_angles(robot).copy()
+    q[1, 1] = math.radians(-45)      # raise the RM femur as fast as the servo can
+    sim.hal.servos.write_joint_targets(q, 0.0)
+    speeds = []
+    for k in range(40):
+        sim.step_seconds(0.0025)
+        speeds.append(abs(sim.truth.joint_velocities()[1, 1]))
+    w0 = robot.servos.no_load_speed
+    assert 0.7 * w0 < max(speeds) <= 1.01 * w0
+    assert sim.truth.joint_positions()[1, 1] == pytest.approx(math.radians(-45), abs=math.radians(2))
+    assert np.abs(sim.truth.joint_torques()).max() <= robot.servos.stall_torque + 1e-9
