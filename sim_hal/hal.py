@@ -202,7 +202,8 @@ class SimHal:
         self._torque = np.ones(18, bool)
         # command pipeline: pending (apply_time, q, move_time); active interpolation
         self._pending: List[Tuple[float, np.ndarray, float]] = []
-        self._ramp: Optional[Tuple[float, float, np.ndarray, np.ndarray]] = None
+        self._ramp_end: Optional[float] = None
+        self._ramp_target = np.zeros(18)
         rng = np.random.default_rng(self.seed)
         self.clock = SimClock(self)
         self.servos = SimServoBus(self)
@@ -252,7 +253,8 @@ class SimHal:
         mj.mju_mat2Quat(quat, rot.ravel())
         d.qpos[3:7] = quat
         d.qpos[self._qadr] = q.ravel()
-        d.ctrl[:] = q.ravel()
+        d.act[:] = q.ravel()
+        d.ctrl[:] = 0.0
         mj.mj_forward(m, d)
         n = int(round(self.params.settle_time / m.opt.timestep))
         if n > 0:
@@ -273,13 +275,16 @@ class SimHal:
             self._start_ramp(q, move_time)
 
     def _start_ramp(self, q: np.ndarray, move_time: float) -> None:
+        """Move the set point (activation) linearly to ``q`` over ``move_time``."""
         d = self.data
         if self.params.servo_interpolation and move_time > self.model.opt.timestep * 1.5:
-            a = d.ctrl.copy()
-            self._ramp = (d.time, move_time, a, q - a, q.copy())
+            d.ctrl[:] = (q - d.act) * (1.0 / move_time)
+            self._ramp_end = d.time + move_time
+            self._ramp_target = q
         else:
-            self._ramp = None
-            d.ctrl[:] = q
+            self._ramp_end = None
+            d.act[:] = q
+            d.ctrl[:] = 0.0
 
     def _set_torque(self, enabled: bool, joint: Optional[Tuple[int, int]]) -> None:
         if joint is None:
@@ -303,29 +308,29 @@ class SimHal:
             self._start_ramp(q, mt)
 
     def advance_to(self, deadline: float) -> None:
-        """Step physics until ``time >= deadline`` (within one timestep)."""
-        mj = self._mj
+        """Step physics until ``time >= deadline`` (within one timestep).
+
+        Whole ``mj_step(nstep)`` runs between events: a command arriving off
+        the bus, the end of a set-point ramp.
+        """
         m, d = self.model, self.data
         dt = m.opt.timestep
-        step = mj.mj_step
+        step = self._mj.mj_step
         while True:
-            if self._pending:
+            t = d.time
+            if self._ramp_end is not None and self._ramp_end <= t + _EPS:
+                d.act[:] = self._ramp_target        # exact end point, no integration drift
+                d.ctrl[:] = 0.0
+                self._ramp_end = None
+            if self._pending and self._pending[0][0] <= t + _EPS:
                 self._apply_due()
-            n = int(math.ceil((deadline - d.time) / dt - 1e-6))
+            n = int(math.ceil((deadline - t) / dt - 1e-6))
             if n <= 0:
                 break
-            if self._ramp is not None:
-                t0, mt, a, delta, b = self._ramp
-                s = (d.time + dt - t0) / mt    # set point reached at the end of this step
-                if s >= 1.0:
-                    d.ctrl[:] = b
-                    self._ramp = None
-                else:
-                    d.ctrl[:] = a + delta * s
-                n = 1
             if self._pending:
-                k = int(math.ceil((self._pending[0][0] - d.time) / dt - 1e-6))
-                n = max(1, min(n, k))
+                n = max(1, min(n, int(math.ceil((self._pending[0][0] - t) / dt - 1e-6))))
+            if self._ramp_end is not None:
+                n = max(1, min(n, int(math.ceil((self._ramp_end - t) / dt - 1e-6))))
             step(m, d, n)
             self.steps += n
         if d.warning[self._warn_bad].number or d.warning[self._warn_badv].number:

@@ -16,7 +16,8 @@ sites with ``legs_fk``):
 * ``<leg>_foot`` site and sphere at ``tibia`` down the tibia: the FK foot
   centre.
 
-Servos: position actuators, kp = stall torque / saturation error, force
+Servos: position servos (MuJoCo ``intvelocity``-style general actuator: the activation is the set
+point, ctrl its rate), kp = stall torque / saturation error, force
 limited to the stall torque; joint damping = stall torque / no-load speed
 (the back-EMF line of a DC motor: at full torque the joint cannot exceed the
 no-load speed), armature and friction loss from ``SimParams``.
@@ -120,14 +121,21 @@ def robot_xml(cfg, params: SimParams) -> str:
     for leg in g.legs:
         for j in range(3):
             jn = joint_name(leg.name, j)
-            act.append('<position name="%s" joint="%s" kp="%.10g" forcerange="%.10g %.10g" '
-                       'ctrlrange="%s"/>' % (jn, jn, kp, -tau, tau, _f(cfg.joint_limits[j])))
+            # intvelocity-style: the activation is the servo set point (limited to the
+            # command range), ctrl its rate; a move_time ramp is then one ctrl value
+            # per command instead of a Python update per physics step. actearly:
+            # the force uses the set point at the end of the step.
+            act.append('<general name="%s" joint="%s" dyntype="integrator" gaintype="fixed" '
+                       'biastype="affine" gainprm="%.10g" biasprm="0 %.10g 0" '
+                       'forcelimited="true" forcerange="%.10g %.10g" actlimited="true" '
+                       'actrange="%s" actearly="true"/>'
+                       % (jn, jn, kp, -kp, -tau, tau, _f(cfg.joint_limits[j])))
     sens = ['<accelerometer name="accel" site="imu"/>', '<gyro name="gyro" site="imu"/>',
             '<magnetometer name="mag" site="imu"/>', '<framequat name="orientation" '
             'objtype="site" objname="imu"/>']
     sens += ['<touch name="%s_touch" site="%s_foot"/>' % (leg.name, leg.name) for leg in g.legs]
     defaults = ('<default><joint damping="%.10g" armature="%.10g" frictionloss="%.10g" '
-                'limited="true"/><position ctrllimited="true" forcelimited="true"/>'
+                'limited="true"/>'
                 '<geom solref="0.005 1" solimp="0.95 0.99 0.001"/></default>'
                 % (damping, params.armature, params.frictionloss))
     return body, "\n".join(act), "\n".join(sens), defaults

@@ -120,7 +120,7 @@ class Truth:
 
     def joint_targets(self) -> np.ndarray:
         """(6, 3) current servo set points (after latency and interpolation), rad."""
-        return self._sim.data.ctrl.reshape(6, 3).copy()
+        return self._sim.data.act.reshape(6, 3).copy()
 
     def joint_torques(self) -> np.ndarray:
         """(6, 3) servo output torques, N m."""

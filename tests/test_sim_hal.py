@@ -110,15 +110,15 @@ def test_bus_clamps_quantises_and_delays(robot):
     assert res.commanded_rad[1, 1] == pytest.approx(math.radians(-30.0))
     latency = sim.latency
     assert latency == pytest.approx(84 * 10 / 115200)
-    before = sim.data.ctrl.copy()
+    before = sim.truth.joint_targets().ravel()
     sim.hal.clock.sleep_until(latency - 0.004)   # clock steps 2.5 ms
-    assert np.array_equal(sim.data.ctrl, before)
+    assert np.array_equal(sim.truth.joint_targets().ravel(), before)
     sim.hal.clock.sleep_until(latency + 0.003)
-    assert sim.data.ctrl[0] == pytest.approx(robot.joint_limits[0, 1])
+    assert sim.truth.joint_targets()[0, 0] == pytest.approx(robot.joint_limits[0, 1])
     ideal = SimHal(robot, terrain="flat", seed=0, realism=False)
     r2 = ideal.hal.servos.write_joint_targets(q, 0.0)
     assert r2.commanded_rad[1, 1] == pytest.approx(math.radians(-30.4))
-    assert ideal.data.ctrl[4] == pytest.approx(math.radians(-30.4))
+    assert ideal.truth.joint_targets()[1, 1] == pytest.approx(math.radians(-30.4))
     with pytest.raises(ValueError, match="finite"):
         bus.write_joint_targets(np.full((6, 3), np.nan), 0.01)
 
@@ -130,9 +130,9 @@ def test_move_time_ramps_the_set_point(robot):
     q[:, 0] = math.radians(10)
     sim.hal.servos.write_joint_targets(q, 0.2)
     sim.hal.clock.sleep_until(0.1)
-    assert sim.data.ctrl[0] == pytest.approx(math.radians(5), abs=math.radians(0.3))
+    assert sim.truth.joint_targets()[0, 0] == pytest.approx(math.radians(5), abs=math.radians(0.3))
     sim.hal.clock.sleep_until(0.3)
-    assert sim.data.ctrl[0] == pytest.approx(math.radians(10))
+    assert sim.truth.joint_targets()[0, 0] == pytest.approx(math.radians(10))
 
 
 def test_torque_off_collapses_and_fallen_detects_tipping(robot):

@@ -81,7 +81,7 @@ def test_masses_and_servo_model_from_config(robot, model):
     legs_dofs = m.dof_damping[6:]
     assert np.allclose(legs_dofs, stall / robot.servos.no_load_speed)
     assert np.all(m.dof_armature[6:] > 0) and np.all(m.dof_frictionloss[6:] > 0)
-    assert np.allclose(m.actuator_ctrlrange, np.tile(robot.joint_limits, (6, 1)))
+    assert np.allclose(m.actuator_actrange, np.tile(robot.joint_limits, (6, 1)))   # set points
     margin = math.radians(SimParams().mechanical_margin_deg)
     assert np.allclose(m.jnt_range[1:], np.tile(robot.joint_limits + [-margin, margin], (6, 1)))
     assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
