@@ -49,9 +49,16 @@ the compensation is limited only by the supporting legs (bisection back-off
 when a stance leg would leave its limits; about 5 deg on a 4/12 roof).
 Walking, it is kept inside ``ControllerParams.comp_box`` -- the tilt at which
 every working leg can still lift its foot h above its neutral foothold
-(+-0.6 deg with h = 15 mm) -- and a walk command waits until the compensation
-has slewed into that box. A taller stance (``cfg.gait.stance_height_mm``,
-e.g. 115 mm: +-4 deg) widens it.
+(+-0.6 deg with h = 15 mm); the tilt slews into that box when walking starts.
+What the box forbids is not lost with ``cfg.loop.compensation_overflow:
+shift`` (default): the body is translated instead, by the amount that puts the
+CoG where the full tilt about the ground pivot would have put it
+(``_equivalent_shift``; up to ~19 mm for the 12 deg limit), and the CoG error
+fed back to the posture controller includes that shift. In the sim on 4/12
+this halves the CoG offset while walking (-28 -> -13 mm) and raises the minimum
+true stability margin 61 -> 71 mm (6/12: 46 -> 58 mm). ``clip`` drops it (the
+paper-literal tilt-only compensation). A taller stance
+(``cfg.gait.stance_height_mm``, e.g. 115 mm: +-4 deg) widens the box.
 
 Targets: (6, 3) model joint angles, rad, always finite and inside the joint
 limits. ``record["torque"]`` says whether the servos should be powered
@@ -135,6 +142,7 @@ class ControllerParams:
         self.ttl = cfg.loop.command_ttl
         self.crouch_drop = cfg.loop.crouch_drop
         self.heading_gain = float(getattr(cfg.gait, "heading_hold_gain", 0.0))
+        self.overflow = getattr(cfg.loop, "compensation_overflow", "clip")
         self._boxes: Dict[Any, Tuple[float, float, float, float]] = {}
         self.gp = self.gait_params(cfg.gait.failed_leg)
         self.comp_box(self.gp)
@@ -202,7 +210,8 @@ class ControllerState:
     __slots__ = ("params", "mode", "t", "att", "post", "gp", "gs", "sup", "decision", "q_cmd",
                  "ramp_q0", "ramp_q1", "ramp_T", "ramp_t", "crouch", "comp_rx", "comp_ry",
                  "pivot", "margin", "ik_ok", "last_cmd", "cal_t", "trans_from", "trans_to",
-                 "trans_stage", "trans_t", "ticks", "stance", "heading_ref")
+                 "trans_stage", "trans_t", "ticks", "stance", "heading_ref", "shift_x",
+                 "shift_y")
 
     def __init__(self, params: ControllerParams, q_initial: Optional[np.ndarray] = None):
         p = params
@@ -233,6 +242,7 @@ class ControllerState:
         self.ticks = 0
         self.stance = np.ones(6, bool)
         self.heading_ref: Optional[float] = None
+        self.shift_x = self.shift_y = 0.0       # body shift replacing tilt the box forbids
 
     def copy(self) -> "ControllerState":
         c = ControllerState.__new__(ControllerState)
@@ -380,8 +390,10 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
     elif mode == SITTING:
         if s.gs.active:                                  # finish the steps first
             feet, stance = gait.step(s.gp, s.gs, 0.0, 0.0, 0.0, dt)
-        elif s.comp_rx != 0.0 or s.comp_ry != 0.0 or s.crouch != 0.0:
-            s.post, s.comp_rx, s.comp_ry = posture.posture_relax(p.pp, s.post, dt)
+        elif s.comp_rx != 0.0 or s.comp_ry != 0.0 or s.crouch != 0.0 or s.shift_x != 0.0 \
+                or s.shift_y != 0.0:
+            # relax the posture target; _pose slews tilt and shift after it
+            s.post = posture.posture_relax(p.pp, s.post, dt)[0]
             s.crouch = max(0.0, s.crouch - CROUCH_RATE * dt)
             feet, stance = s.gs.feet, gait.stance_mask(s.gp, s.gs)
         else:
@@ -437,7 +449,7 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
         "faults": dec.faults if len(s.sup.latched) == len(dec.latched)
         else tuple(sorted(set(dec.faults) | set(s.sup.latched))), "failed_leg": s.gp.failed_leg,
         "calibrated": att.calibrated, "converged": att.converged,
-        "heading_ref": s.heading_ref,
+        "heading_ref": s.heading_ref, "shift": (s.shift_x, s.shift_y),
     }
     return s, targets, record
 
@@ -464,6 +476,24 @@ def _heading_hold(s: ControllerState, vx: float, vy: float, wz: float) -> float:
     return max(-lim, min(lim, k * err))
 
 
+def _equivalent_shift(p: "ControllerParams", pivot: np.ndarray, drx: float, dry: float,
+                      rx: float, ry: float) -> Tuple[float, float]:
+    """Body translation (x, y), m, nominal frame, that moves the CoG as far as
+    tilting by (drx, dry) instead of (rx, ry) about ``pivot`` would:
+    [R(d) (c - p) - R(applied) (c - p)]_xy."""
+    if drx == rx and dry == ry:
+        return 0.0, 0.0
+    cx = p.cog[0] - float(pivot[0])
+    cy = p.cog[1] - float(pivot[1])
+    cz = p.cog[2] - float(pivot[2])
+    out = [0.0, 0.0]
+    for sign, ax, ay in ((1.0, drx, dry), (-1.0, rx, ry)):
+        r = kinematics.rotation_xyz(ax, ay, 0.0)
+        out[0] += sign * (r[0, 0] * cx + r[0, 1] * cy + r[0, 2] * cz)
+        out[1] += sign * (r[1, 0] * cx + r[1, 1] * cy + r[1, 2] * cz)
+    return out[0], out[1]
+
+
 def _in_box(s: ControllerState) -> bool:
     rx_lo, rx_hi, ry_lo, ry_hi = s.params.comp_box(s.gp)
     return rx_lo <= s.comp_rx <= rx_hi and ry_lo <= s.comp_ry <= ry_hi
@@ -480,42 +510,57 @@ def _pose(s: ControllerState, feet: np.ndarray, stance: np.ndarray, R: np.ndarra
     """
     p = s.params
     s.stance = stance
-    rx0, ry0 = s.comp_rx, s.comp_ry
+    rx0, ry0 = s.comp_rx, s.comp_ry          # tilt applied last tick
+    shift_mode = p.overflow == "shift"
     if posture_on:
-        e_x, e_y = posture.cog_error(p.pp, feet, stance, R, s.gp.neutral, s.comp_rx, s.comp_ry,
-                                     s.pivot)
-        s.post, s.comp_rx, s.comp_ry, _ = posture.posture_update(p.pp, s.post, e_x, e_y, dt)
-    trans = (0.0, 0.0, -s.crouch)
-    # Joint-limit box of the compensation (see ControllerParams.comp_box): every
-    # working leg keeps room to lift its foot h above the neutral foothold.
+        nominal = s.gp.neutral
+        if s.shift_x != 0.0 or s.shift_y != 0.0:
+            nominal = nominal.copy()
+            nominal[:, 0] -= s.shift_x
+            nominal[:, 1] -= s.shift_y
+        e_x, e_y = posture.cog_error(p.pp, feet, stance, R, nominal, rx0, ry0, s.pivot)
+        s.post, drx, dry, _ = posture.posture_update(p.pp, s.post, e_x, e_y, dt)
+    else:
+        drx, dry = s.post.comp_rx, s.post.comp_ry
+    # The tilt applied: the posture output, inside the joint-limit box while
+    # walking (ControllerParams.comp_box: every working leg keeps room to lift
+    # its foot h), slewed at the posture rate limit (never a jump).
+    trx, try_ = drx, dry
     if box:
         rx_lo, rx_hi, ry_lo, ry_hi = p.comp_box(s.gp)
-        step = p.pp.max_rate * dt
-        crx = min(rx_hi, max(rx_lo, s.comp_rx))
-        cry = min(ry_hi, max(ry_lo, s.comp_ry))
-        if crx != s.comp_rx or cry != s.comp_ry:
-            # slew from the last applied value toward the box (never a jump when
-            # walking starts on a slope; the posture update cannot hold it out)
-            crx = rx0 + max(-step, min(step, crx - rx0))
-            cry = ry0 + max(-step, min(step, cry - ry0))
-            s.comp_rx, s.comp_ry = crx, cry
-            s.post = s.post._replace(comp_rx=crx, comp_ry=cry)
-    if s.comp_rx != 0.0 or s.comp_ry != 0.0 or s.crouch != 0.0:
+        trx = min(rx_hi, max(rx_lo, trx))
+        try_ = min(ry_hi, max(ry_lo, try_))
+    step = p.pp.max_rate * dt
+    crx = rx0 + max(-step, min(step, trx - rx0))
+    cry = ry0 + max(-step, min(step, try_ - ry0))
+    s.comp_rx, s.comp_ry = crx, cry
+    if shift_mode:
+        # what the tilt cannot do, a body shift does: the translation that puts
+        # the CoG where the full tilt about the pivot would have put it
+        s.shift_x, s.shift_y = _equivalent_shift(p, s.pivot, drx, dry, crx, cry)
+    elif crx != drx or cry != dry:
+        s.post = s.post._replace(comp_rx=crx, comp_ry=cry)      # no wind-up
+    trans = (s.shift_x, s.shift_y, -s.crouch)
+    if s.comp_rx != 0.0 or s.comp_ry != 0.0 or s.crouch != 0.0 or s.shift_x != 0.0 \
+            or s.shift_y != 0.0:
         feet_cmd = kinematics.body_pose_feet(feet, trans, rx=s.comp_rx, ry=s.comp_ry,
                                              pivot=s.pivot)
     else:
         feet_cmd = feet
     ik = kinematics.legs_ik(p.cfg, feet_cmd)
     ok = ik.reachable & ik.in_limits
-    if (s.comp_rx != 0.0 or s.comp_ry != 0.0) and not ok[stance].all():
+    if (s.comp_rx != 0.0 or s.comp_ry != 0.0 or s.shift_x != 0.0 or s.shift_y != 0.0) \
+            and not ok[stance].all():
         # A supporting leg cannot follow the compensation (rare inside the box):
         # back it off by bisection on a common scale, write it into the posture state.
         crx, cry = s.comp_rx, s.comp_ry
+        sx, sy = s.shift_x, s.shift_y
         lo, hi = 0.0, 1.0
         best = None
         for _ in range(BACKOFF_ITERATIONS):
             k = 0.5 * (lo + hi)
-            fk = kinematics.body_pose_feet(feet, trans, rx=k * crx, ry=k * cry, pivot=s.pivot)
+            fk = kinematics.body_pose_feet(feet, (k * sx, k * sy, trans[2]), rx=k * crx,
+                                           ry=k * cry, pivot=s.pivot)
             ik_k = kinematics.legs_ik(p.cfg, fk)
             ok_k = ik_k.reachable & ik_k.in_limits
             if ok_k[stance].all():
@@ -523,12 +568,13 @@ def _pose(s: ControllerState, feet: np.ndarray, stance: np.ndarray, R: np.ndarra
             else:
                 hi = k
         if best is None:
-            fk = kinematics.body_pose_feet(feet, trans, pivot=s.pivot)
+            fk = kinematics.body_pose_feet(feet, (0.0, 0.0, trans[2]), pivot=s.pivot)
             ik_k = kinematics.legs_ik(p.cfg, fk)
             best = (fk, ik_k, ik_k.reachable & ik_k.in_limits)
         feet_cmd, ik, ok = best
         s.comp_rx, s.comp_ry = lo * crx, lo * cry
-        s.post = s.post._replace(comp_rx=s.comp_rx, comp_ry=s.comp_ry)
+        s.shift_x, s.shift_y = lo * sx, lo * sy
+        s.post = s.post._replace(comp_rx=lo * s.post.comp_rx, comp_ry=lo * s.post.comp_ry)
     # A swing foot clamped at a joint limit only rises less; the fault that
     # matters is a supporting leg that cannot hold its foothold.
     ik_ok = bool(ok[stance].all())

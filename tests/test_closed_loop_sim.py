@@ -177,14 +177,29 @@ def test_five_leg_gait_after_a_leg_is_marked_failed(robot):
 @pytest.mark.slow
 def test_heading_hold_keeps_the_robot_straight_on_rough_roof(robot):
     from hexapod.firmware_py.config import load_yaml_dict, parse_robot_config
-    final = {}
+    worst = {}
     for gain in (1.0, 0.0):
         d = load_yaml_dict()
         d["gait"]["heading_hold_gain"] = gain
         cfg = parse_robot_config(d)
         sim = SimHal(cfg, terrain="rough", seed=0, realism=True, initial="standing")
-        loop.run(sim.hal, cfg, lambda t: Command(vy=0.1), 18.0)
+        yaw = []
+        loop.run(sim.hal, cfg, lambda t: Command(vy=0.1), 18.0,
+                 on_tick=lambda r, s, sim=sim, yaw=yaw: yaw.append(sim.truth.body_angles()[2]))
         assert not sim.truth.fallen()
-        final[gain] = abs(sim.truth.body_angles()[2])
-    assert final[0.0] > math.radians(20.0)        # the bumps turn an unheld robot
-    assert final[1.0] < math.radians(5.0)         # the hold brings it back
+        worst[gain] = float(np.abs(yaw[len(yaw) // 2:]).mean())
+    assert worst[0.0] > math.radians(20.0)        # the bumps turn an unheld robot
+    assert worst[1.0] < math.radians(8.0)         # the hold keeps turning it back
+
+
+@pytest.mark.slow
+def test_shift_overflow_keeps_more_margin_than_clip_on_a_6_12_roof(robot):
+    from hexapod.firmware_py.config import load_yaml_dict, parse_robot_config
+    low = {}
+    for mode in ("shift", "clip"):
+        d = load_yaml_dict()
+        d["loop"]["compensation_overflow"] = mode
+        res = walk(parse_robot_config(d), "pitch-6/12", 8.0)
+        assert not res["fallen"] and min(res["true"]) > 0.0
+        low[mode] = min(res["true"])
+    assert low["shift"] > low["clip"] + 0.005

@@ -206,3 +206,30 @@ def test_without_read_back_the_stand_up_starts_from_the_sitting_pose(robot):
     q = np.array(d.targets[k0 - 1:])
     assert np.allclose(q[0], d.s.params.q_sit)
     assert np.abs(np.diff(q, axis=0)).max() <= robot.loop.stand_joint_speed * robot.dt * 1.0001
+
+
+@pytest.mark.parametrize("mode", ["shift", "clip"])
+def test_compensation_overflow_on_a_slope(robot, mode):
+    from hexapod.firmware_py.config import load_yaml_dict, parse_robot_config
+    d = load_yaml_dict()
+    d["loop"]["compensation_overflow"] = mode
+    cfg = parse_robot_config(d)
+    drv = Driver(cfg)
+    drv.tick(Command(mode="arm", t=drv.t))
+    drv.until("ready")
+    a = math.atan(4.0 / 12.0)                  # facing up a 4/12 roof: nose up
+    slope = ImuSample(t=0.0, accel=np.array([0.0, G * math.sin(a), G * math.cos(a)]),
+                      gyro=np.zeros(3))
+    drv.tick(None, imu=slope, n=300)          # standing: full tilt allowed
+    stand_tilt = drv.recs[-1]["comp_rx"]
+    assert stand_tilt < -math.radians(2.0)
+    drv.tick(Command(vy=0.1, t=drv.t, ttl=100.0), imu=slope, n=400)
+    rec = drv.recs[-1]
+    rx_lo, rx_hi, _, _ = drv.s.params.comp_box(drv.s.gp)
+    assert rec["state"] == "walking" and rx_lo - 1e-12 <= rec["comp_rx"] <= rx_hi + 1e-12
+    if mode == "shift":
+        assert rec["shift"][1] > 0.005        # body moved uphill (+y) instead
+    else:
+        assert rec["shift"] == (0.0, 0.0)
+    q = np.array(drv.targets[-450:])
+    assert np.abs(np.diff(q, axis=0)).max() < math.radians(3.0)   # no jump at the switch
