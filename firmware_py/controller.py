@@ -384,9 +384,13 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
     elif mode == STANDING_UP:
         targets, done = _ramp(s, dt)
         if done:
+            # the ramp ends on the plain standing pose: no compensation carried over
+            # (e.g. from before an emergency disarm)
             s.mode = READY
             s.gs = gait.init_gait(s.gp)
             s.post = posture.init_posture(p.pp)
+            s.comp_rx = s.comp_ry = s.shift_x = s.shift_y = s.crouch = 0.0
+            s.heading_ref = None
     elif mode == SITTING:
         if s.gs.active:                                  # finish the steps first
             feet, stance = gait.step(s.gp, s.gs, 0.0, 0.0, 0.0, dt)
@@ -409,7 +413,11 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
         # a newly marked failed leg: stop, then reconfigure
         if dec.five_leg >= 0 and s.gp.failed_leg != dec.five_leg:
             vx = vy = wz = 0.0
-            if not s.gs.active:
+            if s.gp.failed_leg >= 0:
+                # a second failed leg: no four-leg gait here, sit down
+                s.sup.latch("legs", "legs %d and %d marked failed" % (s.gp.failed_leg,
+                                                                     dec.five_leg))
+            elif not s.gs.active:
                 _begin_five_leg(s, dec.five_leg)
         box = False
         if s.mode == FIVE_LEG_TRANSITION:

@@ -22,6 +22,8 @@ Faults (name: trigger -> action, latched?)
     ik            IK unreachable / joint limit, N ticks     -> HOLD,   latched
     battery       voltage < battery_low for N ticks         -> SIT,    latched
     command_timeout  a moving command has expired           -> HOLD,   clears with a fresh command
+    calibration   IMU not calibrated in time (controller)  -> DISARM, latched
+    legs          a second leg marked failed (controller)  -> SIT,    latched
 
 A latched fault stays until ``clear_faults`` (the operator's "reset"
 command); while latched its action holds. The tilt and margin checks run only
@@ -37,6 +39,7 @@ ACTION_NAMES = ("none", "hold", "crouch", "sit", "disarm")
 FAULT_ACTION = {
     "imu": SIT, "bus": DISARM, "tilt": SIT, "tilt_high": CROUCH, "margin": HOLD,
     "ik": HOLD, "battery": SIT, "command_timeout": HOLD, "calibration": DISARM,
+    "legs": SIT,
 }
 
 

@@ -233,3 +233,33 @@ def test_compensation_overflow_on_a_slope(robot, mode):
         assert rec["shift"] == (0.0, 0.0)
     q = np.array(drv.targets[-450:])
     assert np.abs(np.diff(q, axis=0)).max() < math.radians(3.0)   # no jump at the switch
+
+
+def test_a_second_failed_leg_sits_the_robot_down(robot):
+    d = Driver(robot)
+    d.tick(Command(mode="arm", t=d.t))
+    d.until("ready")
+    d.tick(Command(mode="fail_leg", leg=1, t=d.t))
+    d.until("five_leg_transition")
+    d.until("ready")
+    d.tick(Command(mode="fail_leg", leg=4, t=d.t))
+    d.until("sitting", None, limit=10)
+    assert "legs" in d.recs[-1]["faults"]
+    d.until("disarmed", None, limit=2000)
+
+
+def test_re_arming_after_an_emergency_disarm_starts_clean(robot):
+    d = Driver(robot)
+    d.tick(Command(mode="arm", t=d.t))
+    d.until("ready")
+    a = math.radians(15)
+    tilt = ImuSample(t=0.0, accel=np.array([0.0, G * math.sin(a), G * math.cos(a)]),
+                     gyro=np.zeros(3))
+    d.tick(None, imu=tilt, n=300)
+    assert d.s.comp_rx < -math.radians(1.0)
+    d.tick(Command(mode="disarm", t=d.t))
+    d.tick(Command(mode="arm", t=d.t))
+    d.until("ready")
+    assert d.s.comp_rx == 0.0 and d.s.shift_x == 0.0 and d.s.shift_y == 0.0
+    q = np.array(d.targets[-3:])
+    assert np.abs(np.diff(q, axis=0)).max() < math.radians(1.0)   # no jump into ready
