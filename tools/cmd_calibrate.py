@@ -61,9 +61,11 @@ def register(sub: "argparse._SubParsersAction") -> None:
 # --------------------------------------------------------------------------- servo
 
 class ServoCalibrator:
-    def __init__(self, cfg, board, path: str, out=sys.stdout):
+    def __init__(self, cfg, board, path: str, out=None):
         from hexapod.drivers.calibration import load_calibration
-        self.cfg, self.board, self.path, self.out = cfg, board, path, out
+        # sys.stdout looked up now, not at import: it may have been replaced since.
+        self.cfg, self.board, self.path = cfg, board, path
+        self.out = out if out is not None else sys.stdout
         self.cal = load_calibration(path)
         self.host_mode = getattr(cfg.board, "offset_mode", "board") == "host"
         self.unit = float(getattr(cfg.board, "offset_unit_deg", 0.088))
