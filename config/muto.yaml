@@ -39,9 +39,19 @@ joint_limits_deg:             # vendor library limits, model joint angles
   femur: [-45, 75]
   tibia: [-60, 60]
 
-# Standing pose (vendor): ride height ~94 mm, feet at radius ~229 mm (middle
-# legs) and ~259 mm (corner legs).
-standing_pose_deg: [0, -30, -15]
+# Standing pose: the stance the controller stands and walks on.
+# The vendor's pose (0, -30, -15) (ride height ~94 mm, feet at radius ~229 mm
+# middle / ~259 mm corner) leaves the femur only 15 deg from its -45 deg limit:
+# ~13-18 mm of foot lift and +-5 deg of body tilt (about 1 deg while walking).
+# On a roof that is too little, so the default is a wider, taller "roof stance"
+# (0, -12, 10): ride height ~110 mm, feet at ~253 mm (middle) / ~283 mm
+# (corners), ~36-46 mm of foot lift, ~46 mm of outward reach (tibia limit) and
+# +-11 deg pitch / +-10 deg roll of posture range (checked by
+# tests/test_kinematics.py::test_roof_stance_has_posture_and_swing_headroom).
+# Femur holding torque rises ~25% over the vendor pose (lever ~123 mm vs 98 mm),
+# about 0.3 of stall in tripod stance. `hexapod kinematics --pose 0 -30 -15`
+# shows the vendor pose.
+standing_pose_deg: [0, -12, 10]
 
 servos:
   # Servo id = leg * 3 + joint + 1 (vendor). Rows follow geometry.legs.
@@ -110,9 +120,9 @@ gait:
   swing: bezier           # bezier | semicircle (the paper's baseline)
   period_s: 0.8           # one full cycle (both tripods swing once)
   duty_factor: 0.5        # fraction of the cycle a foot is in stance (tripod: 0.5)
-  swing_height_mm: 15     # h: the true maximum of the swing curve. 15, not 30: with the
-                          # vendor femur limit (-45 deg) a foot at its standing radius can
-                          # rise only ~19 mm; 18+ mm swings hit the limit (gait.py tests)
+  swing_height_mm: 25     # h: the true maximum of the swing curve (paper: "maximum height").
+                          # Limited by the femur: ~38 mm of lift at the roof stance, so 25 mm
+                          # leaves room for posture tilt; the vendor pose allows only ~15 mm.
   max_stride_mm: 60       # s is limited to this
   max_speed_mps: 0.12
   max_yaw_rate_dps: 30
@@ -121,11 +131,13 @@ gait:
                           # touch-down | paper: eq. 16-17 points (s/4, 3s/4)
   yaw_accel_dps2: 60      # yaw-rate ramp
   failed_leg: -1          # leg index marked failed (-1: none): five-leg gait, leg parked
-  five_leg_shift_mm: 35   # five-leg gait: body shifted away from the failed leg
+  five_leg_shift_mm: 20   # five-leg gait: body shifted away from the failed leg
   five_leg_park_lift_mm: 60   # five-leg gait: failed foot parked this far above ground
   stance_height_mm: 0     # body height while standing/walking, same foot radius; 0: the
                           # standing pose (~94 mm). Taller gives the femur room to lift the
                           # feet and tilt the body together (see firmware_py/controller.py)
+  min_swing_time_s: 0.3   # no swing quicker than this: wave / ripple / five-leg gaits
+                          # stretch their cycle (servo speed ~400 deg/s)
   heading_hold_gain: 1.0  # 1/s: hold the heading (estimated yaw) while walking straight
                           # with no yaw rate commanded; 0 = off
 

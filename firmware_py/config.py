@@ -121,9 +121,10 @@ SCHEMA = Map({
         "bezier_control": (Str(("matched", "paper")), "matched"),
         "yaw_accel_dps2": (Num(gt=0, hi=3600), 60.0),
         "failed_leg": (Int(lo=-1, hi=5), -1),
-        "five_leg_shift_mm": (Num(lo=0, hi=200), 35.0),
+        "five_leg_shift_mm": (Num(lo=0, hi=200), 20.0),
         "five_leg_park_lift_mm": (Num(lo=0, hi=200), 60.0),
         "stance_height_mm": (Num(lo=0, hi=500), 0.0),
+        "min_swing_time_s": (Num(lo=0, hi=10), 0.3),
         "heading_hold_gain": (Num(lo=0, hi=100), 1.0),
     }),
     "posture": Map({
@@ -278,9 +279,10 @@ class GaitConfig:
     bezier_control: str = "matched"   # matched | paper (see bezier.py)
     yaw_accel: float = math.radians(60.0)   # rad/s^2
     failed_leg: int = -1              # leg marked failed (-1 none): five-leg gait
-    five_leg_shift: float = 0.035     # m, body shift away from the failed leg
+    five_leg_shift: float = 0.020     # m, body shift away from the failed leg
     five_leg_park_lift: float = 0.06  # m, parked failed foot above the ground
     stance_height: float = 0.0        # m, body height of the stance (0: the standing pose)
+    min_swing_time: float = 0.3       # s, gaits with more feet down stretch their period
     heading_hold_gain: float = 1.0    # 1/s, yaw correction while walking straight (0: off)
 
 
@@ -496,6 +498,7 @@ def _build(d: Dict[str, Any], source: str) -> RobotConfig:
                         failed_leg=ga["failed_leg"], five_leg_shift=ga["five_leg_shift_mm"] * mm,
                         five_leg_park_lift=ga["five_leg_park_lift_mm"] * mm,
                         stance_height=ga["stance_height_mm"] * mm,
+                        min_swing_time=ga["min_swing_time_s"],
                         heading_hold_gain=ga["heading_hold_gain"]),
         posture=PostureConfig(
             controller=p["controller"],

@@ -211,7 +211,7 @@ class ControllerState:
                  "ramp_q0", "ramp_q1", "ramp_T", "ramp_t", "crouch", "comp_rx", "comp_ry",
                  "pivot", "margin", "ik_ok", "last_cmd", "cal_t", "trans_from", "trans_to",
                  "trans_stage", "trans_t", "ticks", "stance", "heading_ref", "shift_x",
-                 "shift_y")
+                 "shift_y", "park_blend")
 
     def __init__(self, params: ControllerParams, q_initial: Optional[np.ndarray] = None):
         p = params
@@ -243,6 +243,7 @@ class ControllerState:
         self.stance = np.ones(6, bool)
         self.heading_ref: Optional[float] = None
         self.shift_x = self.shift_y = 0.0       # body shift replacing tilt the box forbids
+        self.park_blend = 0.0    # failed foot: 0 follows the body pose (on the ground), 1 body-fixed
 
     def copy(self) -> "ControllerState":
         c = ControllerState.__new__(ControllerState)
@@ -526,6 +527,14 @@ def _pose(s: ControllerState, feet: np.ndarray, stance: np.ndarray, R: np.ndarra
             nominal = nominal.copy()
             nominal[:, 0] -= s.shift_x
             nominal[:, 1] -= s.shift_y
+        if s.gp.kind == "five_leg":
+            # The ideal CoG is the centre of the five working footholds: the parked
+            # foot is no support, and counting it would pull the CoG back toward
+            # the failed corner (undoing the five-leg body shift). Its row is set to
+            # the mean of the others so the six-foot centroid equals the five-foot one.
+            nominal = nominal.copy()
+            work = [i for i in range(6) if i != s.gp.failed_leg]
+            nominal[s.gp.failed_leg] = nominal[work].mean(axis=0)
         e_x, e_y = posture.cog_error(p.pp, feet, stance, R, nominal, rx0, ry0, s.pivot)
         s.post, drx, dry, _ = posture.posture_update(p.pp, s.post, e_x, e_y, dt)
     else:
@@ -549,10 +558,21 @@ def _pose(s: ControllerState, feet: np.ndarray, stance: np.ndarray, R: np.ndarra
     elif crx != drx or cry != dry:
         s.post = s.post._replace(comp_rx=crx, comp_ry=cry)      # no wind-up
     trans = (s.shift_x, s.shift_y, -s.crouch)
+    # A parked (failed) foot hangs from the body, not from the ground: the body
+    # pose must not move it (it would be driven into its joint limits).
+    # During the five-leg transition's lift the foot blends from one to the other.
+    parked = s.gp.failed_leg if s.gp.kind == "five_leg" else -1
+    w = (s.park_blend if s.mode == FIVE_LEG_TRANSITION else 1.0) if parked >= 0 else 0.0
+
+    def posed(t, rx, ry):
+        out = kinematics.body_pose_feet(feet, t, rx=rx, ry=ry, pivot=s.pivot)
+        if w > 0.0:
+            out[parked] = (1.0 - w) * out[parked] + w * feet[parked]
+        return out
+
     if s.comp_rx != 0.0 or s.comp_ry != 0.0 or s.crouch != 0.0 or s.shift_x != 0.0 \
             or s.shift_y != 0.0:
-        feet_cmd = kinematics.body_pose_feet(feet, trans, rx=s.comp_rx, ry=s.comp_ry,
-                                             pivot=s.pivot)
+        feet_cmd = posed(trans, s.comp_rx, s.comp_ry)
     else:
         feet_cmd = feet
     ik = kinematics.legs_ik(p.cfg, feet_cmd)
@@ -567,8 +587,7 @@ def _pose(s: ControllerState, feet: np.ndarray, stance: np.ndarray, R: np.ndarra
         best = None
         for _ in range(BACKOFF_ITERATIONS):
             k = 0.5 * (lo + hi)
-            fk = kinematics.body_pose_feet(feet, (k * sx, k * sy, trans[2]), rx=k * crx,
-                                           ry=k * cry, pivot=s.pivot)
+            fk = posed((k * sx, k * sy, trans[2]), k * crx, k * cry)
             ik_k = kinematics.legs_ik(p.cfg, fk)
             ok_k = ik_k.reachable & ik_k.in_limits
             if ok_k[stance].all():
@@ -576,7 +595,7 @@ def _pose(s: ControllerState, feet: np.ndarray, stance: np.ndarray, R: np.ndarra
             else:
                 hi = k
         if best is None:
-            fk = kinematics.body_pose_feet(feet, (0.0, 0.0, trans[2]), pivot=s.pivot)
+            fk = posed((0.0, 0.0, trans[2]), 0.0, 0.0)
             ik_k = kinematics.legs_ik(p.cfg, fk)
             best = (fk, ik_k, ik_k.reachable & ik_k.in_limits)
         feet_cmd, ik, ok = best
@@ -598,6 +617,7 @@ def _begin_five_leg(s: ControllerState, leg: int) -> None:
     s.mode = FIVE_LEG_TRANSITION
     s.trans_stage = 0
     s.trans_t = 0.0
+    s.park_blend = 0.0
 
 
 def _five_leg_transition(s: ControllerState, dt: float):
@@ -619,6 +639,7 @@ def _five_leg_transition(s: ControllerState, dt: float):
         feet += shift
         feet[leg] = (a[leg] + shift) + (b[leg] - a[leg] - shift) * k
         stance[leg] = False
+        s.park_blend = k       # while it lifts, the foot goes from ground- to body-fixed
         if x >= 1.0:
             s.gs = gait.init_gait(s.gp)
             s.mode = READY

@@ -157,6 +157,11 @@ class GaitParams:
         if kind != "five_leg":
             failed_leg = -1
         duty = max(float(g.duty_factor), MIN_DUTY[kind])
+        # Gaits with more feet down swing each leg in a shorter part of the cycle;
+        # stretch the cycle so no swing is quicker than min_swing_time (the servos
+        # top out near 400 deg/s: a 0.16 s five-leg swing at the tripod period
+        # asked for ~600 deg/s). Slower gaits are slower, as they should be.
+        period = max(float(g.period), float(getattr(g, "min_swing_time", 0.0)) / (1.0 - duty))
         nominal = kinematics.standing_feet(cfg) if neutral is None else np.array(neutral, float)
         nominal = np.array(nominal, float)
         park = None
@@ -167,7 +172,7 @@ class GaitParams:
             yaw_accel = g.accel / g.max_speed * g.max_yaw_rate
         return cls(kind=kind, swing=swing or g.swing,
                    control=getattr(g, "bezier_control", "matched"),
-                   period=float(g.period), duty=duty, offsets=gait_offsets(kind, failed_leg),
+                   period=period, duty=duty, offsets=gait_offsets(kind, failed_leg),
                    height=float(g.swing_height), max_stride=float(g.max_stride),
                    max_speed=float(g.max_speed), max_yaw_rate=float(g.max_yaw_rate),
                    accel=float(g.accel), yaw_accel=float(yaw_accel), neutral=nominal,

@@ -15,14 +15,24 @@ def test_help_lists_commands(capsys):
     assert "config" in out and "kinematics" in out
 
 
-def test_kinematics_json(capsys):
-    assert cli.main(["kinematics", "--json"]) == 0
+def test_kinematics_json_vendor_pose(capsys):
+    assert cli.main(["kinematics", "--json", "--pose", "0", "-30", "-15"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert len(rep["legs"]) == 6
     assert abs(rep["ride_height_mm"] - 93.6) < 0.5
     rm = rep["legs"][1]
     assert rm["name"] == "RM" and rm["joint_angles_deg"] == [0.0, -30.0, -15.0]
     assert abs(rm["foot_radius_mm"] - 229.2) < 0.5
+
+
+def test_kinematics_json_configured_pose(capsys, robot):
+    import numpy as np
+    from hexapod.firmware_py import kinematics as kin
+    assert cli.main(["kinematics", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    feet = kin.standing_feet(robot)
+    assert np.allclose([leg["foot_mm"] for leg in rep["legs"]], feet * 1e3, atol=1e-3)
+    assert cli.main(["kinematics", "--pose", "0", "-80", "0"]) == 2
 
 
 def test_config_check_reports_problem_without_traceback(tmp_path):

@@ -142,8 +142,9 @@ def test_stand_up_from_sitting_walk_and_sit_down_on_a_roof(robot):
     q = np.array(writes)
     # the stand-up ramp starts from the read-back joints (bus resolution 1 deg) ...
     assert np.abs(q[0] - q0).max() <= math.radians(1.0) + 1e-9
-    # ... and no commanded joint ever jumps (swing included)
-    assert np.abs(np.diff(q, axis=0)).max() < math.radians(3.0)
+    # ... and no commanded joint ever jumps (swing included): never faster than the
+    # servo's no-load speed (cfg.servos.no_load_speed, 400 deg/s = 4 deg per tick)
+    assert np.abs(np.diff(q, axis=0)).max() < robot.servos.no_load_speed * robot.dt
     assert sim.truth.height_above_surface() < 0.05
 
 
@@ -171,11 +172,14 @@ def test_five_leg_gait_after_a_leg_is_marked_failed(robot):
     assert len(after) > 500 and not any(r["stance"][1] for r in after)
     assert sim.truth.foot_positions()[1, 2] > 0.03        # the failed foot is up, parked
     d = np.array(pos[-1]) - np.array(pos[0])
-    assert d[1] > 0.7
+    # the five-leg gait stretches its cycle (gait.min_swing_time_s): ~0.05 m/s at most
+    assert d[1] > 0.5
 
 
 @pytest.mark.slow
 def test_heading_hold_keeps_the_robot_straight_on_rough_roof(robot):
+    """A steady yaw disturbance (a gust, or bumps on a rough roof) turns an unheld
+    robot; the heading hold turns it back. On a roof a slow turn walks it off the side."""
     from hexapod.firmware_py.config import load_yaml_dict, parse_robot_config
     worst = {}
     for gain in (1.0, 0.0):
@@ -184,12 +188,16 @@ def test_heading_hold_keeps_the_robot_straight_on_rough_roof(robot):
         cfg = parse_robot_config(d)
         sim = SimHal(cfg, terrain="rough", seed=0, realism=True, initial="standing")
         yaw = []
-        loop.run(sim.hal, cfg, lambda t: Command(vy=0.1), 18.0,
-                 on_tick=lambda r, s, sim=sim, yaw=yaw: yaw.append(sim.truth.body_angles()[2]))
+
+        def on_tick(r, s, sim=sim, yaw=yaw):
+            yaw.append(sim.truth.body_angles()[2])
+            if r["state"] == "walking" and len(yaw) == 400:
+                sim.push((0.0, 0.0, 0.0), (0.0, 0.0, 0.8))     # 0.8 N m about +z
+        loop.run(sim.hal, cfg, lambda t: Command(vy=0.1), 14.0, on_tick=on_tick)
         assert not sim.truth.fallen()
         worst[gain] = float(np.abs(yaw[len(yaw) // 2:]).mean())
-    assert worst[0.0] > math.radians(20.0)        # the bumps turn an unheld robot
-    assert worst[1.0] < math.radians(8.0)         # the hold keeps turning it back
+    assert worst[0.0] > math.radians(12.0)        # the disturbance turns an unheld robot
+    assert worst[1.0] < math.radians(6.0)         # the hold keeps turning it back
 
 
 @pytest.mark.slow

@@ -124,4 +124,4 @@ def test_calibration_path_is_relative_to_config_file(tmp_path):
     path.write_text(yaml.safe_dump(BASE))
     cfg = load_robot_config(str(path))
     assert cfg.calibration_path == str(tmp_path / "muto.calibration.yaml")
-    assert np.allclose(cfg.standing_pose, np.radians([0, -30, -15]))
+    assert np.allclose(cfg.standing_pose, np.radians(BASE["standing_pose_deg"]))

@@ -44,8 +44,9 @@ def test_all_legs_ik_round_trip_vectorised():
     assert worst < 1e-9
 
 
-def test_standing_pose_matches_vendor_geometry():
-    feet = kin.standing_feet(ROBOT)
+def test_vendor_standing_pose_matches_vendor_geometry():
+    """The vendor pose (0, -30, -15) deg with the vendor geometry (issue 2 facts)."""
+    feet = kin.legs_fk(ROBOT, np.tile(np.radians([0.0, -30.0, -15.0]), (6, 1)))
     radius = np.hypot(feet[:, 0], feet[:, 1])
     assert np.allclose(-feet[:, 2], 0.0936, atol=0.001)       # ride height ~94 mm
     assert np.allclose(radius[[1, 4]], 0.229, atol=0.001)      # middle legs
@@ -53,6 +54,31 @@ def test_standing_pose_matches_vendor_geometry():
     # Left/right and front/back symmetry of the stance.
     assert np.allclose(feet[0, :2], [-feet[5, 0], feet[5, 1]])
     assert np.allclose(feet[0, :2], [feet[2, 0], -feet[2, 1]])
+
+
+def test_configured_standing_pose_is_a_symmetric_reachable_stance():
+    feet = kin.standing_feet(ROBOT)
+    assert kin.legs_ik(ROBOT, feet).all_ok
+    assert np.all(feet[:, 2] < -0.05)
+    assert np.allclose(feet[:, 2], feet[0, 2])
+
+
+def test_roof_stance_has_posture_and_swing_headroom():
+    """The configured stance leaves the joints room to lift a foot and tilt the body.
+
+    The vendor pose (0, -30, -15) does not: about 13 mm of corner-foot lift and
+    +-5 deg of pitch before the femur limit (documented in config/muto.yaml).
+    """
+    def room(q_deg):
+        feet = kin.legs_fk(ROBOT, np.tile(np.radians(q_deg), (6, 1)))
+        lifted = feet.copy()
+        lifted[0, 2] += 0.030                       # corner foot 30 mm up
+        pivot = [0.0, 0.0, feet[:, 2].mean()]
+        tilt = all(kin.body_ik(ROBOT, feet, pivot=pivot, **{k: s * math.radians(8)}).all_ok
+                   for k in ("rx", "ry") for s in (-1, 1))
+        return kin.legs_ik(ROBOT, lifted).all_ok, tilt
+    assert room(np.degrees(ROBOT.standing_pose)) == (True, True)
+    assert room([0.0, -30.0, -15.0]) == (False, False)
 
 
 def test_joint_sign_conventions():
@@ -118,9 +144,9 @@ def test_rotation_matches_paper_eq10_and_inverts():
 def test_body_pose_keeps_feet_fixed_in_world():
     """Feet from body_pose_feet, mapped back through the body pose, land where they were."""
     feet = kin.standing_feet(ROBOT)
-    t = np.array([0.01, -0.02, 0.015])
+    t = np.array([0.01, -0.02, 0.01])
     pivot = np.array([0.0, 0.0, -0.09])
-    rx, ry, rz = 0.1, -0.05, 0.2
+    rx, ry, rz = 0.08, -0.05, 0.1
     in_body = kin.body_pose_feet(feet, t, rx, ry, rz, pivot)
     r = kin.rotation_xyz(rx, ry, rz)
     back = (in_body - pivot) @ r.T + pivot + t

@@ -62,8 +62,9 @@ def test_full_update_reaches_emulator_as_six_leg_frames(emu, cfg):
     assert [fr.data[0] for fr in emu.log] == [1, 2, 3, 4, 5, 6]
     angles = emu.snapshot()["angles"]
     assert [angles[i] for i in (1, 2, 3)] == [10, 21, -34]
+    stand = [int(round(v)) for v in np.degrees(cfg.standing_pose)]   # whole degrees
     for sid in range(4, 19):
-        assert angles[sid] == [0, -30, -15][(sid - 1) % 3]
+        assert angles[sid] == stand[(sid - 1) % 3]
     assert emu.snapshot()["time_field"] == 20              # 0.02 s in ms
     assert np.allclose(np.degrees(res.commanded_rad[0]), [10, 21, -34])
     assert np.allclose(bus.read_joint_positions(), res.commanded_rad)

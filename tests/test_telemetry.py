@@ -47,7 +47,9 @@ def test_full_queue_drops_and_counts_instead_of_blocking(tmp_path, monkeypatch):
     assert w.dropped == 5000 - accepted
     assert put_time < 5.0                  # put never waited for the stalled writer
     _, recs = read_log(w.path)
-    assert [r["i"] for r in recs] == list(range(accepted))
+    ids = [r["i"] for r in recs]
+    assert len(ids) == accepted and ids[:10] == list(range(10))   # the first ones, in order
+    assert ids == sorted(ids)       # a slot freed by the writer may take a later record
 
 
 def test_torn_last_line_is_skipped_but_corruption_inside_is_an_error(tmp_path):
