@@ -1,12 +1,16 @@
 """``hexapod sim``: run the robot in the MuJoCo simulator, optionally record a video.
 
-    hexapod sim --terrain pitch-6/12 --duration 30 [--video run.mp4] [--png out.png]
-                [--seed N] [--no-realism] [--json]
+    hexapod sim --terrain pitch-6/12 --duration 30 [--speed 0.1] [--controller fuzzy|baseline]
+                [--swing bezier|semicircle] [--video run.mp4] [--png out.png]
+                [--log run.jsonl] [--seed N] [--no-realism] [--json]
 
-The per-tick behaviour is a *driver* (``make_driver``): until the controller
-is wired in, ``StandDriver`` holds the standing pose through the HAL (the
-standing pose written every control period). The lead swaps ``make_driver``
-for the real controller; the loop, logging, video and summary stay.
+The default driver is the real controller (``--driver controller``): the
+unchanged fixed-rate loop arms, calibrates the gyro, stands up and walks with
+the command given, on the simulated HAL (``tools/sim_runs.run_walk``); the
+summary has distance made good, outcome (ok / stuck / faulted / fell),
+stability margin, roll and pitch extremes and the vertical acceleration range.
+``--driver stand`` holds the standing pose (creep measurements) and
+``--driver tripod`` plays an open-loop joint trajectory.
 """
 import argparse
 import json
@@ -30,7 +34,7 @@ class StandDriver:
         self.hal.servos.write_joint_targets(self.q, self.dt)
 
 
-DRIVERS = ("stand", "tripod")
+DRIVERS = ("controller", "stand", "tripod")
 
 
 def make_driver(args: argparse.Namespace, cfg, sim):
@@ -69,6 +73,50 @@ def run_loop(cfg, sim, driver, duration: float, log=None, video=None, progress=N
     return n
 
 
+def run_controller(args: argparse.Namespace, cfg, terrain) -> int:
+    """``hexapod sim`` with the real controller in the loop."""
+    import math
+    from hexapod.tools.sim_runs import print_progress, run_walk
+    if not args.json:
+        print("sim %s: %s posture, %s swing, walking %.2f m/s for %.0f s (seed %d)"
+              % (terrain.name, args.controller or cfg.posture.controller,
+                 args.swing or cfg.gait.swing, args.speed, args.duration, args.seed),
+              file=sys.stderr)
+    out = run_walk(cfg, terrain, duration=args.duration, vx=args.vx, vy=args.speed,
+                   yaw_rate=math.radians(args.yaw_rate), controller=args.controller,
+                   swing=args.swing, gait_kind=args.gait, seed=args.seed,
+                   realism=not args.no_realism, initial=args.initial,
+                   stop_at_goal=not args.no_stop_at_goal, video=args.video, fps=args.fps,
+                   telemetry=args.log, png=args.png,
+                   progress=None if args.json else print_progress)
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        print("outcome: %s (final state %s%s)" % (
+            out["outcome"], out["final_state"],
+            ", faults: " + ", ".join(out["faults"]) if out["faults"] else ""))
+        print("  walked %.1f s: distance made good %.3f m (commanded %.3f m)%s" % (
+            out["walk_time_s"], out["distance_made_good_m"], out.get("commanded_distance_m", 0),
+            ", goal line crossed after %.1f s" % out["crossing_time_s"]
+            if out.get("crossing_time_s") is not None else ""))
+        m = out.get("margin_mm")
+        if m:
+            print("  stability margin (true): min %.0f mm, mean %.0f mm" % (m["min"], m["mean"]))
+        for key, name in (("pitch_deg", "pitch"), ("roll_deg", "roll")):
+            if out.get(key):
+                print("  %s %.1f..%.1f deg" % (name, out[key]["min"], out[key]["max"]))
+        if out.get("vertical_accel_mps2"):
+            a = out["vertical_accel_mps2"]
+            print("  vertical acceleration %.2f..%.2f m/s^2 (rms %.2f)"
+                  % (a["min"], a["max"], a["rms"]))
+        print("  %.1f s simulated in %.1f s (%.1fx real time)"
+              % (out["sim_time_s"], out["wall_s"], out["real_time_factor"] or 0))
+        for key in ("video", "png", "telemetry"):
+            if out.get(key):
+                print("  %s: %s" % (key, out[key]))
+    return 1 if out["outcome"] == "fell" else 0
+
+
 def _parse_terrain_params(items):
     params = {}
     for item in items or []:
@@ -92,9 +140,22 @@ def register(sub: "argparse._SubParsersAction") -> None:
     p.add_argument("--duration", type=float, default=10.0, help="simulated seconds (default 10)")
     p.add_argument("--seed", type=int, default=0, help="IMU noise / bias seed")
     p.add_argument("--initial", choices=("standing", "sitting"), default="standing")
-    p.add_argument("--driver", choices=DRIVERS, default="stand",
-                   help="what moves the joints: stand (hold the pose) or tripod (open-loop "
-                        "joint trajectory); default stand")
+    p.add_argument("--driver", choices=DRIVERS, default="controller",
+                   help="what moves the joints: controller (the real controller, default), "
+                        "stand (hold the standing pose) or tripod (open-loop joint trajectory)")
+    p.add_argument("--speed", type=float, default=0.1,
+                   help="forward walking speed, m/s (default 0.1, the paper's); 0 stands")
+    p.add_argument("--vx", type=float, default=0.0, help="sideways speed, m/s (+ = right)")
+    p.add_argument("--yaw-rate", type=float, default=0.0, help="turn rate, deg/s (+ = left)")
+    p.add_argument("--controller", choices=("fuzzy", "baseline", "off"), default=None,
+                   help="posture controller (default: config posture.controller)")
+    p.add_argument("--swing", choices=("bezier", "semicircle"), default=None,
+                   help="swing trajectory (default: config gait.swing)")
+    p.add_argument("--gait", choices=("tripod", "wave", "ripple"), default=None,
+                   help="gait (default: config gait.type)")
+    p.add_argument("--no-stop-at-goal", action="store_true",
+                   help="keep walking past the terrain's goal line (default: stop there)")
+    p.add_argument("--log", metavar="PATH", help="write the controller telemetry (JSON lines)")
     p.add_argument("--no-realism", action="store_true",
                    help="no quantisation, bus latency or IMU noise")
     p.add_argument("--video", metavar="PATH", help="write a video (.mp4 or .gif)")
@@ -122,6 +183,8 @@ def run(args: argparse.Namespace) -> int:
         terrain = make_terrain(args.terrain, **_parse_terrain_params(args.terrain_param))
     except (ValueError, TypeError) as exc:
         raise CommandError(str(exc))
+    if args.driver == "controller":
+        return run_controller(args, cfg, terrain)
     sim = SimHal(cfg, terrain=terrain, seed=args.seed, realism=not args.no_realism,
                  initial=args.initial)
     driver = make_driver(args, cfg, sim)

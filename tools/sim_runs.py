@@ -1,0 +1,223 @@
+"""Run the real controller on the MuJoCo HAL and measure it (workstation tool).
+
+``run_walk(cfg, terrain, ...)`` is what ``hexapod sim``, ``hexapod bench sim``
+and ``hexapod experiment`` use: it builds a ``SimHal``, runs the unchanged
+controller (``firmware_py.loop.HalController`` on ``RateLoop``: arm, calibrate
+the gyro, stand up, walk with a constant command), records ground truth every
+tick and returns a JSON-ready summary.
+
+Metrics (all from simulator ground truth unless named ``_est``):
+
+* ``distance_made_good_m`` -- body displacement from the start of walking to
+  the end, along the walking direction in the roof plane (for a roof rising
+  along +y: sqrt(dy^2 + dz^2), signed by dy); ``forward_progress_m`` is the
+  horizontal part.
+* ``margin_mm`` -- McGhee-Frank stability margin during walking: true foot
+  positions of the feet the gait has in stance, true whole-robot CoG, projected
+  along world gravity (min, mean); ``margin_est_mm`` the controller's own.
+* ``pitch_deg`` / ``roll_deg`` -- body attitude extremes while walking.
+* ``vertical_accel_mps2`` -- range of the body's vertical acceleration: the
+  change of the true body velocity over 0.1 s windows (what an IMU low-passed
+  at ~5 Hz would show; the paper does not say how it filtered);
+  ``vertical_accel_raw_mps2`` over single 10 ms ticks (foot impacts included).
+* ``body_height_mm`` -- range of the body height above the surface below it.
+* ``outcome`` -- ``fell`` (body on the roof, tipped, or off the platform),
+  ``faulted`` (the supervisor stopped the walk: latched fault, sat or
+  disarmed), ``stuck`` (walking but less than ``stuck_ratio`` of the commanded
+  distance made good -- "stepping in place" in the paper), else ``ok``.
+* ``crossing_time_s`` -- from the start of walking to the body crossing the
+  terrain's goal line (the paper's Test 2 crossing time), or None.
+"""
+import math
+import sys
+import time
+from typing import Any, Callable, Dict, List, Optional
+
+import numpy as np
+
+OUTCOMES = ("ok", "stuck", "faulted", "fell")
+ACCEL_WINDOW = 0.1   # s: vertical acceleration is the mean over this window (raw: one tick)
+
+
+def _accel(a: np.ndarray) -> Dict[str, float]:
+    return {"min": round(float(a.min()), 3), "max": round(float(a.max()), 3),
+            "rms": round(float(np.sqrt(np.mean(a ** 2))), 3)}
+
+
+def _stats(values: List[float], scale: float = 1.0, nd: int = 3) -> Optional[Dict[str, float]]:
+    if not values:
+        return None
+    a = np.asarray(values, float) * scale
+    a = a[np.isfinite(a)]
+    if a.size == 0:
+        return None
+    return {"min": round(float(a.min()), nd), "mean": round(float(a.mean()), nd),
+            "max": round(float(a.max()), nd)}
+
+
+def run_walk(cfg, terrain: Any = "flat", duration: float = 20.0, vx: float = 0.0,
+             vy: float = 0.1, yaw_rate: float = 0.0, controller: Optional[str] = None,
+             swing: Optional[str] = None, gait_kind: Optional[str] = None, seed: int = 0,
+             realism: bool = True, initial: str = "standing", stop_at_goal: bool = True,
+             video: Optional[str] = None, fps: int = 30, telemetry: Optional[str] = None,
+             progress: Optional[Callable[[str], None]] = None, stuck_ratio: float = 0.25,
+             arm_timeout: float = 30.0, sim_overrides: Optional[Dict[str, Any]] = None,
+             png: Optional[str] = None) -> Dict[str, Any]:
+    """Walk ``duration`` s of simulated time after the robot is ready; return the summary."""
+    from hexapod.firmware_py import controller as ctl
+    from hexapod.firmware_py import loop as floop
+    from hexapod.firmware_py import stability
+    from hexapod.firmware_py.commands import Command
+    from hexapod.sim_hal import SimHal, make_terrain
+    from hexapod.sim_hal.metrics import TruthLog, summarize
+
+    if isinstance(terrain, str):
+        terrain = make_terrain(terrain)
+    sim = SimHal(cfg, terrain=terrain, seed=seed, realism=realism, initial=initial,
+                 **(sim_overrides or {}))
+    writer = None
+    if telemetry:
+        from hexapod.tools.telemetry import TelemetryWriter
+        writer = TelemetryWriter(telemetry, header={
+            "config": cfg.source, "terrain": terrain.name, "seed": seed, "realism": realism,
+            "controller": controller or cfg.posture.controller, "swing": swing or cfg.gait.swing,
+            "command": {"vx": vx, "vy": vy, "yaw_rate": yaw_rate}, "source": "sim"})
+    vid = sim.video_writer(video, fps=fps, width=640, height=480) if video else None
+    log = TruthLog()
+    log.record(sim, force=True)
+    box: Dict[str, Any] = {"goal_t": None, "stop_t": None}
+    walk = {"t": [], "pos": [], "margin": [], "margin_est": [], "pitch": [], "roll": [],
+            "vz": [], "height": []}
+    faults: List[str] = []
+    states: Dict[str, int] = {}
+
+    def source(t_ready: float):
+        if box["goal_t"] is not None:
+            return Command(t=0.0)                  # goal reached: stop walking
+        return Command(vx=vx, vy=vy, yaw_rate=yaw_rate, t=0.0)
+
+    hc = floop.HalController(sim.hal, cfg, source, controller=controller, swing=swing,
+                             gait_kind=gait_kind)
+    rl = floop.RateLoop(sim.hal.clock, cfg.dt)
+    wall0 = time.perf_counter()
+    next_report = [5.0]
+
+    def tick(now: float, dt: float) -> bool:
+        rec = hc.tick(now, dt)
+        log.record(sim)
+        if vid is not None:
+            vid.maybe_capture()
+        st = rec["state"]
+        states[st] = states.get(st, 0) + 1
+        for f in rec["faults"]:
+            if f not in faults:
+                faults.append(f)
+        if writer is not None:
+            out = dict(rec)
+            out["truth_pos"] = sim.truth.body_position()
+            out["truth_angles"] = sim.truth.body_angles()
+            writer.put(out)
+        if sim.truth.fallen():
+            return False
+        if hc.t_ready is None:
+            return not (hc.state.sup.latched or now - rl.stats.t_start > arm_timeout)
+        t_walk = now - hc.t_ready
+        if st == ctl.WALKING or (box["goal_t"] is None and t_walk > 0):
+            pos = sim.truth.body_position()
+            walk["t"].append(now)
+            walk["pos"].append(pos)
+            walk["vz"].append(float(sim.truth.body_velocity()[2]))
+            walk["height"].append(float(sim.truth.height_above_surface()))
+            ang = sim.truth.body_angles()
+            walk["pitch"].append(math.degrees(ang[0]))
+            walk["roll"].append(math.degrees(ang[1]))
+            if st == ctl.WALKING:
+                walk["margin"].append(stability.stability_margin(
+                    sim.truth.foot_positions(), rec["stance"], np.eye(3), sim.truth.cog()))
+                walk["margin_est"].append(rec["margin"])
+            if stop_at_goal and box["goal_t"] is None and pos[1] >= terrain.goal_y:
+                box["goal_t"] = now
+        if progress is not None and t_walk >= next_report[0]:
+            p = sim.truth.body_position()
+            progress("  t=%5.1f s  %-11s body y=%6.3f m  margin %s" % (
+                t_walk, st, p[1], ("%.0f mm" % (rec["margin"] * 1e3))
+                if math.isfinite(rec["margin"]) else "-"))
+            next_report[0] += 5.0
+        if st == ctl.DISARMED or hc.state.sup.latched and st != ctl.WALKING and t_walk > 1.0:
+            return False
+        if box["goal_t"] is not None:
+            return now - box["goal_t"] < 2.0       # let the gait come to rest
+        return t_walk < duration
+
+    try:
+        rl.run(tick)
+    finally:
+        if vid is not None:
+            vid.close()
+        if writer is not None:
+            writer.close()
+    wall = time.perf_counter() - wall0
+    if png:
+        sim.render_png(png)
+    base = summarize(log, terrain)
+    fell = base["fell"] or bool(sim.truth.off_platform())
+    out: Dict[str, Any] = {
+        "terrain": terrain.name, "controller": controller or cfg.posture.controller,
+        "swing": swing or cfg.gait.swing, "gait": gait_kind or cfg.gait.type,
+        "command": {"vx": vx, "vy": vy, "yaw_rate": yaw_rate}, "seed": seed,
+        "realism": realism, "sim_time_s": base["duration_s"], "wall_s": round(wall, 3),
+        "real_time_factor": round(base["duration_s"] / wall, 2) if wall > 0 else None,
+        "ready_at_s": None if hc.t_ready is None else round(hc.t_ready, 3),
+        "final_state": hc.state.mode, "states_ticks": states, "faults": faults,
+        "overruns": rl.stats.overruns, "fell": fell,
+    }
+    if walk["pos"]:
+        p = np.array(walk["pos"])
+        d = p[-1] - p[0]
+        along = math.copysign(math.hypot(d[1], d[2]), d[1]) if (vy != 0 or vx == 0) \
+            else math.copysign(math.hypot(d[0], d[2]), d[0])
+        t_walk = walk["t"][-1] - walk["t"][0]
+        commanded = math.hypot(vx, vy) * t_walk
+        vz = np.array(walk["vz"])
+        raw = np.diff(vz) / cfg.dt if vz.size > 1 else np.zeros(1)
+        w = max(1, int(round(ACCEL_WINDOW / cfg.dt)))
+        acc = (vz[w:] - vz[:-w]) / (w * cfg.dt) if vz.size > w else raw
+        out.update({
+            "walk_time_s": round(t_walk, 3),
+            "distance_made_good_m": round(along, 4),
+            "forward_progress_m": round(float(d[1]), 4),
+            "lateral_drift_m": round(float(d[0]), 4),
+            "commanded_distance_m": round(commanded, 4),
+            "margin_mm": _stats(walk["margin"], 1e3, 1),
+            "margin_est_mm": _stats(walk["margin_est"], 1e3, 1),
+            "margin_positive_always": bool(walk["margin"]) and min(walk["margin"]) > 0,
+            "pitch_deg": _stats(walk["pitch"], 1.0, 2),
+            "roll_deg": _stats(walk["roll"], 1.0, 2),
+            "vertical_accel_mps2": _accel(acc),
+            "vertical_accel_raw_mps2": _accel(raw),
+            "body_height_mm": _stats(walk["height"], 1e3, 1),
+            "crossing_time_s": None if box["goal_t"] is None
+            else round(box["goal_t"] - walk["t"][0], 3),
+            "reached_goal": box["goal_t"] is not None,
+        })
+        stuck = commanded > 0.05 and along < stuck_ratio * commanded \
+            and box["goal_t"] is None
+    else:
+        out.update({"walk_time_s": 0.0, "distance_made_good_m": 0.0, "reached_goal": False,
+                    "crossing_time_s": None})
+        stuck = False
+    stopped = hc.state.mode in (ctl.SITTING, ctl.DISARMED) or bool(hc.state.sup.latched)
+    out["outcome"] = "fell" if fell else "faulted" if stopped else "stuck" if stuck else "ok"
+    out["mean_power_w"] = base["mean_power_w"]
+    if video:
+        out["video"] = video
+    if png:
+        out["png"] = png
+    if telemetry:
+        out["telemetry"] = telemetry
+    sim.close()
+    return out
+
+
+def print_progress(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
