@@ -80,6 +80,7 @@ ON_FEET = (READY, WALKING, FIVE_LEG_TRANSITION)
 CROUCH_RATE = 0.02      # m/s, body lowering / raising speed for a crouch
 BACKOFF_ITERATIONS = 5   # posture back-off bisection steps at a joint limit
 SHIFT_TIME = 1.0        # s, five-leg transition: body shift, then leg lift (each)
+IMU_STALE_S = 0.1       # s without a new IMU sample = an IMU failure this tick
 
 
 class Sample(NamedTuple):
@@ -211,7 +212,7 @@ class ControllerState:
                  "ramp_q0", "ramp_q1", "ramp_T", "ramp_t", "crouch", "comp_rx", "comp_ry",
                  "pivot", "margin", "ik_ok", "last_cmd", "cal_t", "trans_from", "trans_to",
                  "trans_stage", "trans_t", "ticks", "stance", "heading_ref", "shift_x",
-                 "shift_y", "park_blend")
+                 "shift_y", "park_blend", "imu_t", "imu_fresh_t")
 
     def __init__(self, params: ControllerParams, q_initial: Optional[np.ndarray] = None):
         p = params
@@ -244,6 +245,8 @@ class ControllerState:
         self.heading_ref: Optional[float] = None
         self.shift_x = self.shift_y = 0.0       # body shift replacing tilt the box forbids
         self.park_blend = 0.0    # failed foot: 0 follows the body pose (on the ground), 1 body-fixed
+        self.imu_t: Optional[float] = None      # time stamp of the last IMU sample used
+        self.imu_fresh_t = 0.0                   # loop time when a new IMU sample last came
 
     def copy(self) -> "ControllerState":
         c = ControllerState.__new__(ControllerState)
@@ -315,10 +318,25 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
     s.t = sample.t
     s.ticks += 1
 
-    # -- attitude
+    # -- attitude: integrate over the IMU's own sample interval, once per sample.
+    # A sample returned twice (the IMU is slower than the loop, or held) is not
+    # integrated twice; a sample time that jumps (re-initialised chip, lost
+    # samples) is integrated over the loop dt at most. No new sample for
+    # IMU_STALE_S counts as an IMU failure for the supervisor.
     imu = sample.imu
     if imu is not None:
-        s.att = attitude.update_attitude(p.ap, s.att, imu.accel, imu.gyro, dt, imu.mag)
+        t_imu = float(imu.t)
+        if s.imu_t is None or t_imu > s.imu_t:
+            dti = dt if s.imu_t is None else t_imu - s.imu_t
+            if not dti <= max(dt, 1e-3) * 2.0 + 1e-9:
+                dti = dt
+            s.att = attitude.update_attitude(p.ap, s.att, imu.accel, imu.gyro, dti, imu.mag)
+            s.imu_t = t_imu
+            s.imu_fresh_t = sample.t
+        elif t_imu < s.imu_t - 1.0 or sample.t - s.imu_fresh_t > IMU_STALE_S:
+            imu = None
+            if t_imu < s.imu_t - 1.0:        # the clock of the IMU restarted: resync
+                s.imu_t = None
     att = s.att
     rx, ry = attitude.tilt(att)
     R = attitude.rotation(att)

@@ -1,5 +1,6 @@
 """Controller tick: state machine, stand-up ramp without jumps, command expiry, faults,
 five-leg switch, determinism."""
+import dataclasses
 import math
 
 import numpy as np
@@ -25,6 +26,8 @@ class Driver:
     def tick(self, cmd=None, imu=LEVEL, n=1, bus_ok=True):
         for _ in range(n):
             self.t += self.dt
+            if imu is not None and imu.t != self.t:      # a fresh sample every tick
+                imu = dataclasses.replace(imu, t=self.t)
             smp = ctl.Sample(t=self.t, imu=imu, bus_ok=bus_ok, joints=self.joints, voltage=8.0)
             self.s, q, rec = ctl.step(self.s, smp, cmd, self.dt)
             assert q.shape == (6, 3) and np.all(np.isfinite(q))
@@ -263,3 +266,34 @@ def test_re_arming_after_an_emergency_disarm_starts_clean(robot):
     assert d.s.comp_rx == 0.0 and d.s.shift_x == 0.0 and d.s.shift_y == 0.0
     q = np.array(d.targets[-3:])
     assert np.abs(np.diff(q, axis=0)).max() < math.radians(1.0)   # no jump into ready
+
+
+def test_a_held_imu_sample_is_integrated_once(robot):
+    """An IMU slower than the loop returns the same sample twice: the gyro must not
+    be integrated twice (yaw would run at double rate)."""
+    from hexapod.firmware_py import attitude
+    spin = np.array([0.0, 0.0, 0.5])                      # rad/s about +z
+    yaws = {}
+    for hold in (1, 2):
+        s = ctl.init_controller(robot)
+        dt, t = robot.dt, 0.0
+        for k in range(100):
+            t += dt
+            t_imu = dt * (1 + (k // hold) * hold)             # a new sample every `hold` ticks
+            smp = ImuSample(t=t_imu, accel=np.array([0.0, 0.0, G]), gyro=spin)
+            s, _, _ = ctl.step(s, ctl.Sample(t=t, imu=smp, voltage=8.0), None, dt)
+        yaws[hold] = attitude.yaw(s.att)
+    assert yaws[1] == pytest.approx(0.5 * 0.99, rel=0.02)   # 99 intervals of 10 ms
+    assert yaws[2] == pytest.approx(yaws[1], rel=0.03)
+
+
+def test_a_frozen_imu_is_an_imu_fault(robot):
+    d = Driver(robot)
+    d.tick(Command(mode="arm", t=d.t))
+    d.until("ready")
+    frozen = dataclasses.replace(LEVEL, t=d.t)
+    for _ in range(40):                                     # 0.4 s of the same sample
+        d.t += d.dt
+        smp = ctl.Sample(t=d.t, imu=frozen, bus_ok=True, voltage=8.0)
+        d.s, _, rec = ctl.step(d.s, smp, None, d.dt)
+    assert "imu" in rec["faults"]

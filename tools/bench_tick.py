@@ -36,10 +36,10 @@ def measure(cfg, ticks: int = 20000, slope_deg: float = 10.0, controller=None, s
     s = ctl.init_controller(cfg, controller=controller, swing=swing)
     dt = cfg.dt
     t = 0.0
-    level = ImuSample(t=0.0, accel=np.array([0.0, 0.0, g]), gyro=np.zeros(3))
     cmd = Command(mode="arm", t=0.0)
     for _ in range(int(60.0 / dt)):            # arm and stand up (bounded)
         t += dt
+        level = ImuSample(t=t, accel=np.array([0.0, 0.0, g]), gyro=np.zeros(3))
         s, _, rec = ctl.step(s, ctl.Sample(t=t, imu=level, voltage=8.0), cmd, dt)
         if rec["state"] == "ready":
             break
@@ -50,7 +50,8 @@ def measure(cfg, ticks: int = 20000, slope_deg: float = 10.0, controller=None, s
     acc = np.array([0.0, g * math.sin(a), g * math.cos(a)])    # nose up: gravity has +y
     noise_a = rng.normal(0.0, 0.05, (ticks, 3))
     noise_g = rng.normal(0.0, 0.002, (ticks, 3))
-    samples = [ImuSample(t=0.0, accel=acc + noise_a[k], gyro=noise_g[k]) for k in range(ticks)]
+    samples = [ImuSample(t=t + (k + 1) * dt, accel=acc + noise_a[k], gyro=noise_g[k])
+               for k in range(ticks)]
     walk = Command(vy=0.1, t=t, ttl=1e9)
     times = np.empty(ticks)
     perf = time.perf_counter
