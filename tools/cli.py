@@ -19,6 +19,8 @@ COMMAND_MODULES = [
     "hexapod.tools.cmd_bench",
     "hexapod.tools.cmd_emulate",
     "hexapod.tools.cmd_calibrate",
+    "hexapod.tools.cmd_run",
+    "hexapod.tools.cmd_experiment",
 ]
 
 

@@ -1,0 +1,355 @@
+"""The paper's two simulation experiments as repeatable tools (workstation side).
+
+``hexapod experiment slopes`` is the paper's Test 1 (ascending roof pitches
+2/12, 4/12, 6/12 at 0.1 m/s), ``hexapod experiment transitions`` its Test 2
+(ridge, valley and flashing, crossed from a fixed start line to a fixed goal
+line). Every run is ``tools.sim_runs.run_walk`` -- the unchanged controller on
+the MuJoCo HAL -- and is compared between two *arms*:
+
+* ``ours``     -- fuzzy PD posture control + Bezier swing (the paper's system),
+* ``baseline`` -- fixed-gain PD (``posture.baseline``: Kp 0.5, Kd 0.15) +
+  semicircle swing (the paper's "default"),
+* ``off``      -- no posture control + semicircle swing (optional third arm:
+  the paper's prose also calls the default "uncontrolled").
+
+Trials differ only by the simulator seed (IMU noise and gyro bias); trial k
+of every case and arm uses seed ``seed + k``, so the arms are paired and a
+whole experiment is deterministic given ``seed``.
+
+Choices the paper leaves open (written down here and in the output):
+
+* Test 1 distance: the paper walks 3.0 m on a 3.0 m platform. Our roofs
+  (``sim_hal/terrain.py``) have start and goal lines 0.45 m from the edges, so
+  a run walks at most ``length - 2 margin`` = 2.1 m along the slope; the
+  requested ``distance`` is capped to that and the run stops at the goal line
+  (a shorter ``distance`` moves the goal line closer to the start).
+* Success (both tests): reached the goal line with outcome ``ok`` (no fall,
+  no supervisor stop, not stuck) -- the paper's "completed without stability
+  failures such as turnover or keep stepping in place".
+* Crossing time (Test 2): start of walking at the start line to the body
+  crossing the goal line (0.8 m further on, horizontally), averaged over the
+  successful trials only.
+* Per-(case, arm) statistics: ``margin_mean_mm`` / ``margin_min_mm`` are the
+  means over trials of each trial's mean / minimum true stability margin;
+  ``margin_worst_mm`` is the minimum over trials. Attitude, vertical
+  acceleration and body height are extremes over all trials (min of mins,
+  max of maxes). Body pitch on a slope is also given relative to the roof
+  plane (world pitch minus the roof angle).
+"""
+import math
+import os
+import platform
+import sys
+import tempfile
+import time
+from typing import Any, Callable, Dict, List, Optional, Sequence
+
+ARMS: Dict[str, Dict[str, str]] = {
+    "ours": {"controller": "fuzzy", "swing": "bezier"},
+    "baseline": {"controller": "baseline", "swing": "semicircle"},
+    "off": {"controller": "off", "swing": "semicircle"},
+}
+DEFAULT_ARMS = ("ours", "baseline")
+TRANSITIONS = ("ridge", "valley", "flashing")
+OUTCOMES = ("ok", "stuck", "faulted", "fell")
+
+Runner = Callable[..., Dict[str, Any]]
+Progress = Optional[Callable[[str], None]]
+
+
+# ---------------------------------------------------------------------- helpers
+
+def _mean(xs: Sequence[float]) -> Optional[float]:
+    xs = [float(x) for x in xs if x is not None and math.isfinite(float(x))]
+    return sum(xs) / len(xs) if xs else None
+
+
+def _r(x: Optional[float], nd: int = 1) -> Optional[float]:
+    return None if x is None else round(float(x), nd)
+
+
+def _field(runs: List[Dict[str, Any]], key: str, sub: str) -> List[float]:
+    out = []
+    for r in runs:
+        v = r.get(key)
+        if isinstance(v, dict) and v.get(sub) is not None:
+            out.append(float(v[sub]))
+    return out
+
+
+def _extremes(runs: List[Dict[str, Any]], key: str, nd: int = 2,
+              offset: float = 0.0) -> Optional[Dict[str, float]]:
+    lo, hi = _field(runs, key, "min"), _field(runs, key, "max")
+    if not lo or not hi:
+        return None
+    return {"min": round(min(lo) - offset, nd), "max": round(max(hi) - offset, nd)}
+
+
+def success(run: Dict[str, Any]) -> bool:
+    """Reached the goal line without falling, a supervisor stop or stepping in place."""
+    return run.get("outcome") == "ok" and bool(run.get("reached_goal"))
+
+
+def aggregate(runs: List[Dict[str, Any]], roof_deg: Optional[float] = None) -> Dict[str, Any]:
+    """Statistics of the trials of one (case, arm); see the module docstring."""
+    n = len(runs)
+    counts = {o: sum(1 for r in runs if r.get("outcome") == o) for o in OUTCOMES}
+    ok = [r for r in runs if success(r)]
+    dist = [float(r.get("distance_made_good_m") or 0.0) for r in runs]
+    cross = [float(r["crossing_time_s"]) for r in ok if r.get("crossing_time_s") is not None]
+    mins = _field(runs, "margin_mm", "min")
+    out: Dict[str, Any] = {
+        "trials": n,
+        "successes": len(ok),
+        "success_rate": round(len(ok) / n, 4) if n else None,
+        "outcomes": counts,
+        "not_reached": sum(1 for r in runs if not r.get("reached_goal")),
+        "short": sum(1 for r in runs if r.get("outcome") == "ok" and not r.get("reached_goal")),
+        "margin_mean_mm": _r(_mean(_field(runs, "margin_mm", "mean"))),
+        "margin_min_mm": _r(_mean(mins)),
+        "margin_worst_mm": _r(min(mins)) if mins else None,
+        "roll_deg": _extremes(runs, "roll_deg"),
+        "pitch_deg": _extremes(runs, "pitch_deg"),
+        "vertical_accel_mps2": _extremes(runs, "vertical_accel_mps2", 3),
+        "vertical_accel_rms_mps2": _r(_mean(_field(runs, "vertical_accel_mps2", "rms")), 3),
+        "body_height_mm": _extremes(runs, "body_height_mm", 1),
+        "distance_made_good_m": {"mean": round(sum(dist) / n, 4), "min": round(min(dist), 4),
+                                 "max": round(max(dist), 4)} if n else None,
+        "crossing_time_s": {"mean": round(sum(cross) / len(cross), 3),
+                            "min": round(min(cross), 3), "max": round(max(cross), 3),
+                            "n": len(cross)} if cross else None,
+        "wall_s": round(sum(float(r.get("wall_s") or 0.0) for r in runs), 2),
+    }
+    if roof_deg is not None:
+        out["pitch_rel_roof_deg"] = _extremes(runs, "pitch_deg", 2, offset=roof_deg)
+    return out
+
+
+def write_json_atomic(path: str, obj: Any) -> None:
+    """Write JSON to ``path`` via a temporary file in the same folder + os.replace."""
+    import json
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".%s." % os.path.basename(path), suffix=".tmp",
+                               dir=folder)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(obj, f, indent=2)
+            f.write("\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def machine() -> Dict[str, Any]:
+    info: Dict[str, Any] = {"cpus": os.cpu_count(), "platform": platform.platform(),
+                            "python": platform.python_version(),
+                            "processor": platform.processor() or platform.machine()}
+    try:
+        import mujoco
+        info["mujoco"] = mujoco.__version__
+    except ImportError:       # pragma: no cover - the sim needs it anyway
+        pass
+    return info
+
+
+def check_arms(arms: Sequence[str]) -> List[str]:
+    arms = list(arms)
+    bad = [a for a in arms if a not in ARMS]
+    if bad or not arms:
+        raise ValueError("unknown arm(s) %s (known: %s)" % (", ".join(bad) or "(none)",
+                                                            ", ".join(ARMS)))
+    return arms
+
+
+# ------------------------------------------------------------------ the engine
+
+def _run_cases(cfg, experiment: str, cases: List[Dict[str, Any]], arms: Sequence[str],
+               trials: int, seed: int, runner: Runner, progress: Progress,
+               out: Optional[str], meta: Dict[str, Any]) -> Dict[str, Any]:
+    """Run every case x arm x trial; return the experiment's JSON-ready result.
+
+    ``out`` (if given) is rewritten atomically after every run with the runs so
+    far (``complete: false``), so a crash or Ctrl-C loses at most one run.
+    """
+    if trials < 1:
+        raise ValueError("trials must be >= 1, got %d" % trials)
+    arms = check_arms(arms)
+    total = len(cases) * len(arms) * trials
+    result: Dict[str, Any] = dict(meta, experiment=experiment, arms={a: ARMS[a] for a in arms},
+                                  trials=trials, seeds=[seed + k for k in range(trials)],
+                                  machine=machine(), complete=False, runs=[], results=[])
+    t0 = time.perf_counter()
+    i = 0
+    for case in cases:
+        for arm in arms:
+            runs = []
+            for k in range(trials):
+                i += 1
+                s = seed + k
+                r = runner(cfg, case["terrain"], duration=case["duration"], vx=0.0,
+                           vy=case["speed"], yaw_rate=0.0, controller=ARMS[arm]["controller"],
+                           swing=ARMS[arm]["swing"], seed=s, realism=True, stop_at_goal=True)
+                runs.append(r)
+                result["runs"].append({
+                    "case": case["name"], "arm": arm, "trial": k, "seed": s,
+                    **{key: r.get(key) for key in (
+                        "outcome", "reached_goal", "crossing_time_s", "distance_made_good_m",
+                        "walk_time_s", "margin_mm", "pitch_deg", "roll_deg",
+                        "vertical_accel_mps2", "body_height_mm", "faults", "final_state",
+                        "wall_s", "real_time_factor")}})
+                if progress is not None:
+                    m = r.get("margin_mm") or {}
+                    progress("[%3d/%d] %s %-10s %-8s seed %d: %-7s %5.2f m%s  margin mean %s mm"
+                             "  (%.1f s wall, %.0f s so far)" % (
+                                 i, total, experiment, case["name"], arm, s, r.get("outcome"),
+                                 float(r.get("distance_made_good_m") or 0.0),
+                                 "  goal %.1f s" % r["crossing_time_s"]
+                                 if r.get("crossing_time_s") is not None else "",
+                                 "%.0f" % m["mean"] if m.get("mean") is not None else "-",
+                                 float(r.get("wall_s") or 0.0), time.perf_counter() - t0))
+                if out:
+                    result["wall_s"] = round(time.perf_counter() - t0, 1)
+                    write_json_atomic(out, result)
+            agg = aggregate(runs, case.get("roof_deg"))
+            result["results"].append(dict({"case": case["name"], "arm": arm}, **agg))
+    result["wall_s"] = round(time.perf_counter() - t0, 1)
+    result["complete"] = True
+    if out:
+        write_json_atomic(out, result)
+    return result
+
+
+def _default_runner() -> Runner:
+    from hexapod.tools.sim_runs import run_walk
+    return run_walk
+
+
+def slopes(cfg, trials: int = 5, pitches: Sequence[float] = (2, 4, 6), distance: float = 3.0,
+           speed: float = 0.1, arms: Sequence[str] = DEFAULT_ARMS, seed: int = 0,
+           time_factor: float = 1.5, runner: Optional[Runner] = None, progress: Progress = None,
+           out: Optional[str] = None) -> Dict[str, Any]:
+    """Paper Test 1: ascend each roof pitch N/12 at ``speed`` for ``distance`` (capped)."""
+    from hexapod.sim_hal import make_terrain
+    import dataclasses
+    if not distance > 0 or not speed > 0:
+        raise ValueError("distance and speed must be > 0 (got %g m, %g m/s)" % (distance, speed))
+    cases = []
+    notes = []
+    for n in pitches:
+        n = float(n)
+        if not 0 < n < 24:
+            raise ValueError("pitch %g/12 outside (0, 24)/12" % n)
+        name = "pitch-%g/12" % n
+        ter = make_terrain(name)
+        ang = ter.segments[0].angle
+        avail = (ter.goal_y - ter.start[1]) / math.cos(ang)      # along the slope
+        walk = min(distance, avail)
+        if walk < distance:
+            notes.append("%s: %.2f m requested, the platform allows %.2f m between its start "
+                         "and goal lines (%.2f m from the edges of the %.1f m roof); walked "
+                         "%.2f m, stopping at the goal line"
+                         % (name, distance, avail, ter.params["margin"], ter.params["length"],
+                            walk))
+        else:
+            ter = dataclasses.replace(ter, goal_y=ter.start[1] + walk * math.cos(ang))
+        cases.append({"name": name, "terrain": ter, "speed": speed,
+                      "roof_deg": round(math.degrees(ang), 3), "distance_m": round(walk, 4),
+                      "duration": round(time_factor * walk / speed + 5.0, 2)})
+    meta = {"paper_test": "Test 1: diverse slopes (ascending)",
+            "command": {"speed_mps": speed, "distance_requested_m": distance},
+            "cases": [{k: c[k] for k in ("name", "roof_deg", "distance_m", "duration")}
+                      for c in cases],
+            "notes": notes}
+    return _run_cases(cfg, "slopes", cases, arms, trials, seed, runner or _default_runner(),
+                      progress, out, meta)
+
+
+def transitions(cfg, trials: int = 10, terrains: Sequence[str] = TRANSITIONS,
+                speed: float = 0.1, timeout: float = 25.0, arms: Sequence[str] = DEFAULT_ARMS,
+                seed: int = 0, runner: Optional[Runner] = None, progress: Progress = None,
+                out: Optional[str] = None) -> Dict[str, Any]:
+    """Paper Test 2: cross each transition from its start line to its goal line."""
+    from hexapod.sim_hal import make_terrain
+    if not speed > 0 or not timeout > 0:
+        raise ValueError("speed and timeout must be > 0 (got %g m/s, %g s)" % (speed, timeout))
+    cases = []
+    for name in terrains:
+        if name not in TRANSITIONS:
+            raise ValueError("unknown transition %r (known: %s)" % (name, ", ".join(TRANSITIONS)))
+        ter = make_terrain(name)
+        cases.append({"name": name, "terrain": ter, "speed": speed, "duration": timeout,
+                      "start_to_goal_m": round(ter.goal_y - ter.start[1], 3)})
+    meta = {"paper_test": "Test 2: surface transitions",
+            "command": {"speed_mps": speed, "timeout_s": timeout},
+            "cases": [{"name": c["name"], "start_to_goal_m": c["start_to_goal_m"],
+                       "terrain": c["terrain"].describe()} for c in cases],
+            "notes": ["success = reached the goal line with outcome ok; crossing time = start "
+                      "of walking at the start line to the body crossing the goal line, mean "
+                      "over successful trials; a run is stopped after %g s" % timeout]}
+    return _run_cases(cfg, "transitions", cases, arms, trials, seed, runner or _default_runner(),
+                      progress, out, meta)
+
+
+# ------------------------------------------------------------------ formatting
+
+def _fmt(v: Any, f: str = "%.0f") -> str:
+    return "-" if v is None else f % v
+
+
+def _rng(d: Optional[Dict[str, float]], f: str = "%.1f") -> str:
+    return "-" if not d else ("%s..%s" % (f % d["min"], f % d["max"]))
+
+
+def format_table(result: Dict[str, Any]) -> str:
+    """The human-readable table of an experiment result."""
+    lines = []
+    exp = result["experiment"]
+    lines.append("%s (%s), %d trial(s) per case and arm, seeds %s" % (
+        exp, result.get("paper_test", ""), result["trials"],
+        ",".join(str(s) for s in result["seeds"])))
+    lines.append("arms: " + "; ".join("%s = %s posture + %s swing" % (a, v["controller"], v["swing"])
+                                      for a, v in result["arms"].items()))
+    if exp == "slopes":
+        hdr = ("%-11s %-8s %6s %5s %6s %6s %6s %-13s %-13s %-13s %-12s %-11s %s" % (
+            "case", "arm", "succ", "fell", "stuck", "SMmean", "SMmin", "roll deg",
+            "pitch deg", "pitch-roof", "vz acc m/s2", "height mm", "dist m"))
+        lines.append(hdr)
+        lines.append("-" * len(hdr))
+        for r in result["results"]:
+            lines.append("%-11s %-8s %5.0f%% %5d %6d %6s %6s %-13s %-13s %-13s %-12s %-11s %s" % (
+                r["case"], r["arm"], 100 * (r["success_rate"] or 0), r["outcomes"]["fell"],
+                r["outcomes"]["stuck"], _fmt(r["margin_mean_mm"]), _fmt(r["margin_min_mm"]),
+                _rng(r["roll_deg"]), _rng(r["pitch_deg"]), _rng(r.get("pitch_rel_roof_deg")),
+                _rng(r["vertical_accel_mps2"], "%.2f"), _rng(r["body_height_mm"], "%.0f"),
+                _fmt((r["distance_made_good_m"] or {}).get("mean"), "%.2f")))
+        lines.append("SMmean / SMmin: mean over trials of each trial's mean / minimum true "
+                     "stability margin (mm); ranges are extremes over all trials")
+    else:
+        hdr = "%-10s %-8s %6s %5s %5s %6s %6s %-18s %s" % (
+            "case", "arm", "succ", "fell", "stuck", "fault", "short", "crossing s mean",
+            "SMmean / SMmin mm")
+        lines.append(hdr)
+        lines.append("-" * len(hdr))
+        for r in result["results"]:
+            ct = r["crossing_time_s"]
+            lines.append("%-10s %-8s %5.0f%% %5d %5d %6d %6d %-18s %s / %s" % (
+                r["case"], r["arm"], 100 * (r["success_rate"] or 0), r["outcomes"]["fell"],
+                r["outcomes"]["stuck"], r["outcomes"]["faulted"],
+                r["short"],
+                "-" if not ct else "%.1f (%.1f..%.1f)" % (ct["mean"], ct["min"], ct["max"]),
+                _fmt(r["margin_mean_mm"]), _fmt(r["margin_min_mm"])))
+        lines.append("short: walked but did not reach the goal line within the timeout; "
+                     "crossing time over successful trials")
+    for n in result.get("notes", []):
+        lines.append("note: " + n)
+    lines.append("wall time %.1f s on %s cores" % (result.get("wall_s", 0.0),
+                                                   result["machine"].get("cpus")))
+    return "\n".join(lines)
+
+
+def print_progress(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
