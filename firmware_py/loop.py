@@ -130,10 +130,12 @@ class HalController:
 
     ``tick(now, dt)`` does one full tick (any scheduler may call it: ``RateLoop``
     here, or a simulator's own loop; ``dt=None`` measures it from the previous
-    call). Until the controller is ``ready`` it arms itself (``auto_arm``) and
-    ignores the command source; from then on ``command_source(t_since_ready)``
-    is asked every tick and its commands are stamped with the current clock
-    time (a source says only what it wants now).
+    call). With ``auto_arm`` (simulation, tests) it arms itself and ignores the
+    command source until the controller is ``ready``; without it (the robot
+    service) the source is asked from the first tick, so the operator arms.
+    ``command_source(t_since_ready)`` (0 before ready) is asked every tick and
+    its commands are stamped with the current clock time (a source says only
+    what it wants now).
 
     name = "controller" (for run summaries); ``state`` is the ControllerState;
     ``t_ready``, ``imu_errors``, ``bus_errors``, ``compute_max`` and ``record``
@@ -160,6 +162,7 @@ class HalController:
         self._torque: Optional[bool] = None
         self._bus_ok = True
         self._armed = not auto_arm
+        self._auto_arm = auto_arm
         self._prev: Optional[float] = None
 
     def tick(self, now: float, dt: Optional[float] = None) -> Dict[str, Any]:
@@ -183,13 +186,14 @@ class HalController:
             except HalError:
                 joints = None
         sample = ctl.Sample(t=now, imu=imu, bus_ok=self._bus_ok, joints=joints, voltage=volts)
-        if self.t_ready is None:
+        if self.t_ready is None and self._auto_arm:
             cmd = None
             if not self._armed:
                 cmd = Command(mode="arm", t=now)
                 self._armed = True
         else:
-            cmd = self.command_source(now - self.t_ready)
+            # an operator-armed robot (auto_arm=False) listens from the start
+            cmd = self.command_source(0.0 if self.t_ready is None else now - self.t_ready)
             if cmd is not None and cmd.t != now:
                 cmd = Command(vx=cmd.vx, vy=cmd.vy, yaw_rate=cmd.yaw_rate, mode=cmd.mode, t=now,
                               ttl=cmd.ttl, leg=cmd.leg)
