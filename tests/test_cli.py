@@ -51,3 +51,10 @@ def test_config_check_reports_problem_without_traceback(tmp_path):
 def test_config_check_ok(capsys):
     assert cli.main(["config", "check"]) == 0
     assert "OK" in capsys.readouterr().out
+
+
+def test_bench_ik_json(capsys):
+    assert cli.main(["bench", "ik", "--calls", "200", "--poses", "200", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["round_trip_max_error_m"] < 1e-9
+    assert 0 < rep["legs_ik_median_us"] <= rep["legs_ik_p99_us"]

@@ -43,6 +43,21 @@ def run_ik_bench(cfg, calls: int = 20000, poses: int = 20000, seed: int = 0) -> 
     }
 
 
+def register(bsub) -> None:
+    p = bsub.add_parser("ik", help="all-legs IK time and FK/IK round-trip error")
+    p.add_argument("--calls", type=int, default=20000, help="timed legs_ik calls")
+    p.add_argument("--poses", type=int, default=20000, help="random poses for the round trip")
+    p.add_argument("--json", action="store_true", help="JSON output (the default format)")
+    p.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    from hexapod.firmware_py.config import load_robot_config
+    print(json.dumps(run_ik_bench(load_robot_config(args.config), args.calls, args.poses),
+                     indent=2))
+    return 0
+
+
 def main(argv: Optional[list] = None) -> int:
     from hexapod.firmware_py.config import load_robot_config
     print(json.dumps(run_ik_bench(load_robot_config()), indent=2))

@@ -23,6 +23,8 @@ def register(sub: "argparse._SubParsersAction") -> None:
     from .bench_tick import register_tick   # controller step timing (issue 4)
     register_tick(bsub)
     __import__("hexapod.tools.bench_bus", fromlist=["register"]).register(bsub)   # bench bus
+    from .bench_kinematics import register as register_ik   # all-legs IK (issue 2)
+    register_ik(bsub)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
