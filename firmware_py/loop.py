@@ -163,6 +163,11 @@ class HalController:
         self._bus_ok = True
         self._armed = not auto_arm
         self._auto_arm = auto_arm
+        # the inputs and output of the last tick (telemetry / replay logs)
+        self.last_sample: Optional[ctl.Sample] = None
+        self.last_command: Optional[Command] = None
+        self.last_dt = 0.0
+        self.last_targets = None
         self._prev: Optional[float] = None
 
     def tick(self, now: float, dt: Optional[float] = None) -> Dict[str, Any]:
@@ -197,8 +202,10 @@ class HalController:
             if cmd is not None and cmd.t != now:
                 cmd = Command(vx=cmd.vx, vy=cmd.vy, yaw_rate=cmd.yaw_rate, mode=cmd.mode, t=now,
                               ttl=cmd.ttl, leg=cmd.leg)
+        self.last_sample, self.last_command, self.last_dt = sample, cmd, dt
         c0 = time.perf_counter()
         _, targets, rec = ctl.step(s, sample, cmd, dt)
+        self.last_targets = targets
         rec["compute_s"] = time.perf_counter() - c0
         if rec["compute_s"] > self.compute_max:
             self.compute_max = rec["compute_s"]

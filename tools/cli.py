@@ -20,6 +20,7 @@ COMMAND_MODULES = [
     "hexapod.tools.cmd_emulate",
     "hexapod.tools.cmd_calibrate",
     "hexapod.tools.cmd_run",
+    "hexapod.tools.replay",
     "hexapod.tools.cmd_experiment",
 ]
 

@@ -100,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
     from hexapod.hal.errors import HalError
     from hexapod.tools.cli import CommandError
     from hexapod.tools.command_server import CommandReceiver
+    from hexapod.tools.replay import replay_record
 
     cfg = load_robot_config(args.config)
     from hexapod.drivers.hardware import open_hardware_hal
@@ -137,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
 
     def on_tick(rec, state) -> None:
         if writer is not None:
-            writer.put(rec)
+            writer.put(replay_record(rec, hc))      # inputs + targets: hexapod replay
         if rec["state"] != box["last_state"]:
             box["last_state"] = rec["state"]
             print("state: %s%s" % (rec["state"], "  faults: " + ", ".join(rec["faults"])

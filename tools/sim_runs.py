@@ -70,6 +70,7 @@ def run_walk(cfg, terrain: Any = "flat", duration: float = 20.0, vx: float = 0.0
     from hexapod.firmware_py.commands import Command
     from hexapod.sim_hal import SimHal, make_terrain
     from hexapod.sim_hal.metrics import TruthLog, summarize
+    from hexapod.tools.replay import replay_record
 
     if isinstance(terrain, str):
         terrain = make_terrain(terrain)
@@ -113,7 +114,7 @@ def run_walk(cfg, terrain: Any = "flat", duration: float = 20.0, vx: float = 0.0
             if f not in faults:
                 faults.append(f)
         if writer is not None:
-            out = dict(rec)
+            out = replay_record(rec, hc)            # inputs + targets: hexapod replay
             out["truth_pos"] = sim.truth.body_position()
             out["truth_angles"] = sim.truth.body_angles()
             writer.put(out)

@@ -1,0 +1,64 @@
+"""Replay: recorded inputs through the pure step reproduce the recorded targets exactly."""
+import json
+
+import numpy as np
+import pytest
+
+from hexapod.firmware_py import loop as floop
+from hexapod.firmware_py.commands import Command
+from hexapod.hal.fake import FakeClock, FakeImu, FakeServoBus, FakeBattery
+from hexapod.hal import Hal
+from hexapod.tools import cli
+from hexapod.tools.replay import replay, replay_record
+from hexapod.tools.telemetry import TelemetryWriter, read_log
+
+
+def _record_run(robot, path, seconds=4.0):
+    """Arm, stand, walk on the in-memory HAL with a noisy IMU; log like hexapod run does."""
+    rng = np.random.default_rng(5)
+    clock = FakeClock()
+
+    def script(t):
+        return (np.array([0.0, 0.3, 9.8]) + rng.normal(0, 0.05, 3), rng.normal(0, 0.002, 3))
+    hal = Hal(clock=clock, servos=FakeServoBus(limits=robot.limits_per_joint),
+              imu=FakeImu(clock, script), battery=FakeBattery(7.9))
+    writer = TelemetryWriter(path, header={"config": robot.source, "controller": "fuzzy",
+                                           "swing": "bezier"})
+    hc = floop.HalController(hal, robot, lambda t: Command(vy=0.08), auto_arm=True,
+                             on_tick=lambda rec, s: writer.put(replay_record(rec, hc)))
+    floop.RateLoop(clock, robot.dt).run(lambda now, dt: (hc.tick(now, dt), True)[1],
+                                        max_ticks=int(seconds / robot.dt))
+    writer.close()
+    return hc
+
+
+def test_replay_reproduces_the_recording_bit_for_bit(robot, tmp_path):
+    path = str(tmp_path / "run.jsonl")
+    hc = _record_run(robot, path)
+    assert hc.state.mode == "walking"
+    _, recs = read_log(path)
+    rep = replay(robot, recs)
+    assert rep["identical"] and rep["ticks"] == len(recs) and rep["max_target_diff_deg"] == 0
+
+
+def test_replay_detects_a_changed_controller_and_a_changed_log(robot, tmp_path):
+    path = str(tmp_path / "run.jsonl")
+    _record_run(robot, path)
+    _, recs = read_log(path)
+    other = replay(robot, recs, controller="off")
+    assert not other["identical"] and other["max_compensation_diff_deg"] > 0.1
+    recs[300]["targets"][2][1] += 0.01                       # tamper with one joint target
+    rep = replay(robot, recs)
+    assert not rep["identical"] and rep["first_differing_tick"] == 300
+    assert rep["max_target_diff_deg"] == pytest.approx(np.degrees(0.01), rel=1e-6)
+
+
+def test_replay_cli_and_a_log_without_inputs(robot, tmp_path, capsys):
+    path = str(tmp_path / "run.jsonl")
+    _record_run(robot, path, seconds=3.0)
+    assert cli.main(["replay", path, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["identical"] is True
+    bare = tmp_path / "bare.jsonl"
+    bare.write_text(json.dumps({"kind": "header"}) + "\n" + json.dumps({"state": "ready"}) + "\n")
+    assert cli.main(["replay", str(bare)]) == 2
+    assert "no replayable ticks" in capsys.readouterr().err

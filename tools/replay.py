@@ -1,0 +1,169 @@
+"""Replay a recorded run through the pure controller step (``hexapod replay LOG``).
+
+Logs written by ``hexapod run`` (robot or emulator) and ``hexapod sim --log``
+carry, for every tick, the controller's inputs (``input``: the IMU sample,
+bus status, read-back joints, battery, the command and dt) and its output
+(``targets``). Replay rebuilds a controller from the config and feeds it the
+recorded inputs, tick by tick, with no HAL at all:
+
+* same config and controller: the targets must match the recording exactly
+  (the step is deterministic) -- a check that what runs on the robot is what
+  the tests test, and a way to step through a field incident in a debugger;
+* ``--controller baseline`` / ``--swing semicircle`` / ``--config other.yaml``:
+  what a changed controller would have commanded from the very same sensor
+  data recorded on the robot (reported as the difference in joint targets,
+  compensation angles and stability margin).
+
+This is open-loop replay: the recorded sensor data do not react to the new
+commands. For closed-loop what-ifs use the simulator (``hexapod sim``).
+"""
+import math
+from typing import Any, Dict, List, Optional
+
+import numpy as np
+
+
+def tick_inputs(hc) -> Dict[str, Any]:
+    """The inputs of the last ``HalController`` tick as a JSON-ready dict."""
+    smp, cmd = hc.last_sample, hc.last_command
+    imu = smp.imu
+    out = {
+        "t": smp.t, "dt": hc.last_dt, "bus_ok": smp.bus_ok, "voltage": smp.voltage,
+        "joints": None if smp.joints is None else np.asarray(smp.joints).tolist(),
+        "imu": None if imu is None else {
+            "t": imu.t, "accel": np.asarray(imu.accel).tolist(),
+            "gyro": np.asarray(imu.gyro).tolist(),
+            "mag": None if imu.mag is None else np.asarray(imu.mag).tolist()},
+        "cmd": None if cmd is None else {
+            "vx": cmd.vx, "vy": cmd.vy, "yaw_rate": cmd.yaw_rate, "mode": cmd.mode, "t": cmd.t,
+            "ttl": cmd.ttl, "leg": cmd.leg},
+    }
+    return out
+
+
+def replay_record(rec: Dict[str, Any], hc) -> Dict[str, Any]:
+    """A controller record extended with its inputs and targets (for the log)."""
+    out = dict(rec)
+    out["input"] = tick_inputs(hc)
+    out["targets"] = np.asarray(hc.last_targets).tolist()
+    return out
+
+
+def _sample(d: Dict[str, Any]):
+    from hexapod.firmware_py import controller as ctl
+    from hexapod.hal.types import ImuSample
+    imu = None
+    if d["imu"] is not None:
+        i = d["imu"]
+        imu = ImuSample(t=i["t"], accel=np.array(i["accel"], float),
+                        gyro=np.array(i["gyro"], float),
+                        mag=None if i["mag"] is None else np.array(i["mag"], float))
+    joints = None if d["joints"] is None else np.array(d["joints"], float)
+    return ctl.Sample(t=d["t"], imu=imu, bus_ok=d["bus_ok"], joints=joints,
+                      voltage=d["voltage"])
+
+
+def _command(d: Optional[Dict[str, Any]]):
+    from hexapod.firmware_py.commands import Command
+    if d is None:
+        return None
+    return Command(vx=d["vx"], vy=d["vy"], yaw_rate=d["yaw_rate"], mode=d["mode"], t=d["t"],
+                   ttl=d["ttl"], leg=d["leg"])
+
+
+def replay(cfg, records: List[Dict[str, Any]], controller: Optional[str] = None,
+           swing: Optional[str] = None) -> Dict[str, Any]:
+    """Feed recorded inputs to a fresh controller; compare with the recorded outputs."""
+    from hexapod.firmware_py import controller as ctl
+    usable = [r for r in records if "input" in r and "targets" in r]
+    if not usable:
+        raise ValueError("the log has no replayable ticks (no 'input'/'targets'; it was "
+                         "written by an older version or without inputs)")
+    s = ctl.init_controller(cfg, controller, swing)
+    worst = 0.0
+    worst_tick = -1
+    first_diff = None
+    state_diff = 0
+    comp = []
+    margins = []
+    for k, rec in enumerate(usable):
+        d = rec["input"]
+        s, targets, out = ctl.step(s, _sample(d), _command(d["cmd"]), d["dt"])
+        diff = float(np.abs(np.asarray(targets) - np.asarray(rec["targets"], float)).max())
+        if diff > worst:
+            worst, worst_tick = diff, k
+        if diff > 1e-12 and first_diff is None:
+            first_diff = k
+        if out["state"] != rec["state"]:
+            state_diff += 1
+        comp.append((out["comp_rx"] - rec["comp_rx"], out["comp_ry"] - rec["comp_ry"]))
+        m_new, m_old = out["margin"], rec["margin"]
+        if m_old is not None and math.isfinite(m_new) and math.isfinite(m_old):
+            margins.append((m_new, m_old))
+    comp_a = np.abs(np.array(comp))
+    m = np.array(margins) if margins else np.zeros((0, 2))
+    return {
+        "ticks": len(usable),
+        "identical": worst == 0.0 and state_diff == 0,
+        "max_target_diff_deg": round(math.degrees(worst), 6),
+        "worst_tick": worst_tick,
+        "first_differing_tick": first_diff,
+        "ticks_in_another_state": state_diff,
+        "max_compensation_diff_deg": round(math.degrees(float(comp_a.max())), 4)
+        if comp_a.size else 0.0,
+        "margin_min_mm": {"replayed": round(float(m[:, 0].min()) * 1e3, 2),
+                          "recorded": round(float(m[:, 1].min()) * 1e3, 2)} if m.size else None,
+    }
+
+
+def register(sub) -> None:
+    p = sub.add_parser("replay", help="replay a recorded run through the controller step")
+    p.add_argument("log", help="telemetry log (JSON lines) from hexapod run or hexapod sim --log")
+    p.add_argument("--controller", choices=("fuzzy", "baseline", "off"), default=None,
+                   help="replay with another posture controller (default: as recorded)")
+    p.add_argument("--swing", choices=("bezier", "semicircle"), default=None)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import json
+    from hexapod.firmware_py.config import load_robot_config
+    from hexapod.tools.cli import CommandError
+    from hexapod.tools.telemetry import read_log
+    try:
+        header, records = read_log(args.log)
+    except (OSError, ValueError) as exc:
+        raise CommandError("cannot read %s: %s" % (args.log, exc))
+    import os
+    import sys
+    path = args.config
+    if path is None and header.get("config"):
+        if os.path.exists(header["config"]):
+            path = header["config"]
+        else:
+            print("hexapod replay: the recorded config %s is not here; using the default"
+                  % header["config"], file=sys.stderr)
+    cfg = load_robot_config(path)
+    controller = args.controller or header.get("controller")
+    swing = args.swing or header.get("swing")
+    try:
+        rep = replay(cfg, records, controller, swing)
+    except ValueError as exc:
+        raise CommandError("%s: %s" % (args.log, exc))
+    rep.update(log=args.log, controller=controller, swing=swing, config=cfg.source)
+    if args.json:
+        print(json.dumps(rep, indent=2))
+    else:
+        print("%s: %d ticks replayed (%s, %s)" % (args.log, rep["ticks"], controller, swing))
+        if rep["identical"]:
+            print("  identical: every joint target and state matches the recording")
+        else:
+            print("  differs from tick %s: max joint target difference %.3f deg (tick %d), "
+                  "%d ticks in another state, compensation differs by up to %.2f deg"
+                  % (rep["first_differing_tick"], rep["max_target_diff_deg"], rep["worst_tick"],
+                     rep["ticks_in_another_state"], rep["max_compensation_diff_deg"]))
+        if rep["margin_min_mm"]:
+            print("  minimum stability margin: recorded %.1f mm, replayed %.1f mm"
+                  % (rep["margin_min_mm"]["recorded"], rep["margin_min_mm"]["replayed"]))
+    return 0
