@@ -50,7 +50,7 @@ class TripodOpenLoop:
     ``lift`` in swing. No IK, no feedback.
     """
 
-    name = "open-loop tripod joint trajectory (no controller yet)"
+    name = "open-loop tripod joint trajectory (physics cost only)"
 
     def __init__(self, cfg, sim, period: float = None, amp_deg: float = 10.0,
                  lift_deg: float = 20.0):
