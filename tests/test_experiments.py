@@ -111,3 +111,39 @@ def test_one_real_short_slope_trial_json(capsys, tmp_path):
     assert res["notes"] == []
     with open(out) as f:
         assert json.load(f) == res
+
+
+def test_oracle_footholds_is_undone_and_flat_needs_no_offsets():
+    from hexapod.firmware_py import controller as ctl, gait
+    from hexapod.firmware_py import loop as floop
+    from hexapod.sim_hal import hal as shal
+    from hexapod.tools.foothold_oracle import oracle_footholds
+    from hexapod.tools.sim_runs import run_walk
+    inits = (shal.SimHal.__init__, floop.HalController.__init__)
+    cfg = load_robot_config()
+    with oracle_footholds() as box:
+        assert ctl.gait is not gait and ctl.gait.step is not gait.step
+        r = run_walk(cfg, "flat", duration=1.5, vy=0.1, seed=0)
+        assert box["sim"] is not None and box["state"] is not None
+    assert ctl.gait is gait
+    assert (shal.SimHal.__init__, floop.HalController.__init__) == inits
+    assert r["outcome"] == "ok" and r["distance_made_good_m"] > 0.05
+    assert box["max_abs_dz"] < 0.005          # flat ground: the stance plane is right
+
+
+def test_transitions_oracle_option_marks_the_result():
+    cfg = load_robot_config()
+    seen = []
+
+    def fake(cfg, terrain, **kw):
+        from hexapod.firmware_py import controller as ctl, gait
+        seen.append(ctl.gait is not gait)       # the oracle is active inside the run
+        return _run(cross=8.0)
+
+    res = ex.transitions(cfg, trials=1, terrains=["ridge"], runner=fake, footholds="oracle")
+    assert seen == [True, True] and res["footholds"] == "oracle"
+    assert any("DIAGNOSTIC" in n for n in res["notes"])
+    assert res["runs"][0]["oracle_max_dz_mm"] == 0.0
+    assert res["results"][0]["crossing_time_s"]["mean"] == 8.0
+    with pytest.raises(ValueError, match="footholds"):
+        ex.transitions(cfg, trials=1, runner=fake, footholds="magic")

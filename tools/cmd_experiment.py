@@ -5,7 +5,8 @@
                               [--json] [--out results.json]
     hexapod experiment transitions [--trials 10] [--terrains ridge,valley,flashing]
                                    [--timeout 25] [--speed 0.1] [--arms ours,baseline]
-                                   [--seed 0] [--json] [--out results.json]
+                                   [--footholds plane|oracle] [--seed 0] [--json]
+                                   [--out results.json]
 
 Progress (one line per run) goes to stderr, the table (or ``--json``) to
 stdout; ``--out`` is rewritten atomically after every run, ``complete: true``
@@ -58,6 +59,10 @@ def register(sub: "argparse._SubParsersAction") -> None:
     t.add_argument("--timeout", type=float, default=25.0,
                    help="simulated walking seconds before a run counts as not crossed "
                         "(default 25)")
+    t.add_argument("--footholds", choices=("plane", "oracle"), default="plane",
+                   help="plane: the controller as it is (default); oracle: DIAGNOSTIC, feet "
+                        "placed on the true simulated surface (what foot contact sensing "
+                        "would give, tools/foothold_oracle.py)")
     t.set_defaults(func=run)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
@@ -90,7 +95,8 @@ def run(args: argparse.Namespace) -> int:
             terrains = _list(args.terrains, "--terrains")
             result = ex.transitions(cfg, trials=args.trials, terrains=terrains,
                                     speed=args.speed, timeout=args.timeout, arms=arms,
-                                    seed=args.seed, progress=progress, out=args.out)
+                                    seed=args.seed, progress=progress, out=args.out,
+                                    footholds=args.footholds)
     except ValueError as exc:
         raise CommandError(str(exc))
     if args.json:

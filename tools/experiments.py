@@ -203,7 +203,7 @@ def _run_cases(cfg, experiment: str, cases: List[Dict[str, Any]], arms: Sequence
                         "outcome", "reached_goal", "crossing_time_s", "distance_made_good_m",
                         "walk_time_s", "margin_mm", "pitch_deg", "roll_deg",
                         "vertical_accel_mps2", "body_height_mm", "faults", "final_state",
-                        "wall_s", "real_time_factor")}})
+                        "wall_s", "real_time_factor", "oracle_max_dz_mm") if key in r}})
                 if progress is not None:
                     m = r.get("margin_mm") or {}
                     progress("[%3d/%d] %s %-10s %-8s seed %d: %-7s %5.2f m%s  margin mean %s mm"
@@ -271,14 +271,35 @@ def slopes(cfg, trials: int = 5, pitches: Sequence[float] = (2, 4, 6), distance:
                       progress, out, meta)
 
 
+def _oracle_runner(runner: Runner) -> Runner:
+    def run(*a: Any, **k: Any) -> Dict[str, Any]:
+        from hexapod.tools.foothold_oracle import oracle_footholds
+        with oracle_footholds() as box:
+            r = runner(*a, **k)
+        r["oracle_max_dz_mm"] = round(box["max_abs_dz"] * 1e3, 1)
+        return r
+    return run
+
+
 def transitions(cfg, trials: int = 10, terrains: Sequence[str] = TRANSITIONS,
                 speed: float = 0.1, timeout: float = 25.0, arms: Sequence[str] = DEFAULT_ARMS,
                 seed: int = 0, runner: Optional[Runner] = None, progress: Progress = None,
-                out: Optional[str] = None) -> Dict[str, Any]:
-    """Paper Test 2: cross each transition from its start line to its goal line."""
+                out: Optional[str] = None, footholds: str = "plane") -> Dict[str, Any]:
+    """Paper Test 2: cross each transition from its start line to its goal line.
+
+    ``footholds``: ``plane`` (the controller as it is: every foot on the stance
+    plane) or ``oracle`` (diagnostic: feet moved onto the true surface,
+    ``tools/foothold_oracle.py`` -- what touch-down detection would give; not
+    available on the robot).
+    """
     from hexapod.sim_hal import make_terrain
     if not speed > 0 or not timeout > 0:
         raise ValueError("speed and timeout must be > 0 (got %g m/s, %g s)" % (speed, timeout))
+    if footholds not in ("plane", "oracle"):
+        raise ValueError("footholds: expected plane or oracle, got %r" % (footholds,))
+    run = runner or _default_runner()
+    if footholds == "oracle":
+        run = _oracle_runner(run)
     cases = []
     for name in terrains:
         if name not in TRANSITIONS:
@@ -287,14 +308,17 @@ def transitions(cfg, trials: int = 10, terrains: Sequence[str] = TRANSITIONS,
         cases.append({"name": name, "terrain": ter, "speed": speed, "duration": timeout,
                       "start_to_goal_m": round(ter.goal_y - ter.start[1], 3)})
     meta = {"paper_test": "Test 2: surface transitions",
-            "command": {"speed_mps": speed, "timeout_s": timeout},
+            "command": {"speed_mps": speed, "timeout_s": timeout}, "footholds": footholds,
             "cases": [{"name": c["name"], "start_to_goal_m": c["start_to_goal_m"],
                        "terrain": c["terrain"].describe()} for c in cases],
             "notes": ["success = reached the goal line with outcome ok; crossing time = start "
                       "of walking at the start line to the body crossing the goal line, mean "
                       "over successful trials; a run is stopped after %g s" % timeout]}
-    return _run_cases(cfg, "transitions", cases, arms, trials, seed, runner or _default_runner(),
-                      progress, out, meta)
+    if footholds == "oracle":
+        meta["notes"].append("footholds=oracle: DIAGNOSTIC, the feet are placed on the true "
+                             "simulated surface (what touch-down detection would give); the "
+                             "robot has no foot contact sensing")
+    return _run_cases(cfg, "transitions", cases, arms, trials, seed, run, progress, out, meta)
 
 
 # ------------------------------------------------------------------ formatting
