@@ -2,7 +2,8 @@
 
 A command is plain data. It carries the HAL-clock time it was issued (``t``)
 and a lifetime (``ttl``): **a walk command never outlives its source** -- once
-``now - t > ttl`` the controller treats the twist as zero (the gait ramps down
+``now - t > ttl`` (capped by ``cfg.loop.command_ttl_max_s``) the controller
+treats the twist as zero (the gait ramps down
 and stops on its neutral footholds). A source that keeps the robot walking
 must therefore keep re-sending (e.g. a joystick at 10-50 Hz).
 
@@ -45,8 +46,10 @@ class Command:
         if self.mode == "fail_leg" and not 0 <= self.leg < 6:
             raise ValueError("fail_leg needs a leg index 0..5, got %r" % (self.leg,))
 
-    def expired(self, now: float, default_ttl: float) -> bool:
-        ttl = default_ttl if self.ttl is None else self.ttl
+    def expired(self, now: float, default_ttl: float, max_ttl: float = math.inf) -> bool:
+        """True once the command is older than its ttl (default ``default_ttl``),
+        never later than ``max_ttl`` (config ``loop.command_ttl_max_s``)."""
+        ttl = default_ttl if self.ttl is None else min(self.ttl, max_ttl)
         return now - self.t > ttl
 
     @property

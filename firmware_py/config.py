@@ -104,6 +104,7 @@ SCHEMA = Map({
         "crouch_drop_mm": (Num(lo=0, hi=200), 10.0),
         "calibration_timeout_s": (Num(gt=0, hi=600), 10.0),
         "command_ttl_s": (Num(gt=0, hi=60), 0.5),
+        "command_ttl_max_s": (Num(gt=0, hi=60), 1.0),
         "compensation_overflow": (Str(("clip", "shift")), "shift"),
     }),
     "gait": Map({
@@ -294,6 +295,7 @@ class LoopConfig:
     crouch_drop: float = 0.010        # m, body lowered by a crouch decision
     calibration_timeout: float = 10.0  # s
     command_ttl: float = 0.5          # s, default lifetime of a command
+    command_ttl_max: float = 1.0      # s, no command lives longer, whatever its own ttl
     compensation_overflow: str = "shift"  # shift | clip (see controller.py)
 
 
@@ -531,6 +533,7 @@ def _build(d: Dict[str, Any], source: str) -> RobotConfig:
             stand_joint_speed=lp["stand_joint_speed_dps"] * deg,
             sit_ride_height=lp["sit_ride_height_mm"] * mm, crouch_drop=lp["crouch_drop_mm"] * mm,
             calibration_timeout=lp["calibration_timeout_s"], command_ttl=lp["command_ttl_s"],
+            command_ttl_max=lp["command_ttl_max_s"],
             compensation_overflow=lp["compensation_overflow"]),
         supervisor=SupervisorConfig(
             tilt_crouch=sv["tilt_crouch_deg"] * deg, tilt_sit=sv["tilt_sit_deg"] * deg,

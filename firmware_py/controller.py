@@ -81,6 +81,7 @@ CROUCH_RATE = 0.02      # m/s, body lowering / raising speed for a crouch
 BACKOFF_ITERATIONS = 5   # posture back-off bisection steps at a joint limit
 SHIFT_TIME = 1.0        # s, five-leg transition: body shift, then leg lift (each)
 IMU_STALE_S = 0.1       # s without a new IMU sample = an IMU failure this tick
+MAX_DT_PERIODS = 2.0    # a tick never advances ramps/slews by more than this many periods
 
 
 class Sample(NamedTuple):
@@ -141,6 +142,7 @@ class ControllerParams:
         self.stand_speed = cfg.loop.stand_joint_speed
         self.cal_timeout = cfg.loop.calibration_timeout
         self.ttl = cfg.loop.command_ttl
+        self.ttl_max = max(float(getattr(cfg.loop, "command_ttl_max", self.ttl)), self.ttl)
         self.crouch_drop = cfg.loop.crouch_drop
         self.heading_gain = float(getattr(cfg.gait, "heading_hold_gain", 0.0))
         self.overflow = getattr(cfg.loop, "compensation_overflow", "clip")
@@ -301,7 +303,9 @@ def _handle_mode_request(s: ControllerState, cmd: Command, sample: Sample) -> No
     elif m == "sit" and s.mode in (STANDING_UP, READY, WALKING, FIVE_LEG_TRANSITION):
         s.mode = SITTING
         s.ramp_T = 0.0
-    elif m == "reset" and s.mode not in (WALKING,):
+    elif m == "sit" and s.mode == CALIBRATING:
+        s.mode = DISARMED          # not stood up yet: a sit request must never stand it up
+    elif m == "reset" and s.mode in (READY, DISARMED) and not cmd.moving:
         supervisor.clear_faults(s.sup)
     elif m == "fail_leg":
         s.sup.failed_leg = cmd.leg
@@ -315,6 +319,11 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
     cfg = p.cfg
     if not (dt >= 0.0 and math.isfinite(dt)):
         dt = 0.0
+    # A stalled tick (an overrun, a blocking I/O retry) must not make the ramps
+    # and slews jump: time beyond MAX_DT_PERIODS control periods is not made up.
+    # (The attitude filter integrates the IMU's own sample interval below.)
+    dt_loop = dt
+    dt = min(dt, MAX_DT_PERIODS * p.cfg.dt)
     s.t = sample.t
     s.ticks += 1
 
@@ -322,14 +331,16 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
     # A sample returned twice (the IMU is slower than the loop, or held) is not
     # integrated twice; a sample time that jumps (re-initialised chip, lost
     # samples) is integrated over the loop dt at most. No new sample for
-    # IMU_STALE_S counts as an IMU failure for the supervisor.
+    # IMU_STALE_S counts as an IMU failure for the supervisor. The IMU interval
+    # is integrated up to IMU_STALE_S (a slow IMU, e.g. the board's fallback,
+    # is under-integrated beyond that).
     imu = sample.imu
     if imu is not None:
         t_imu = float(imu.t)
         if s.imu_t is None or t_imu > s.imu_t:
-            dti = dt if s.imu_t is None else t_imu - s.imu_t
-            if not dti <= max(dt, 1e-3) * 2.0 + 1e-9:
-                dti = dt
+            dti = dt_loop if s.imu_t is None else t_imu - s.imu_t
+            if not dti <= IMU_STALE_S:       # lost samples / re-initialised chip
+                dti = min(dt_loop, IMU_STALE_S)
             s.att = attitude.update_attitude(p.ap, s.att, imu.accel, imu.gyro, dti, imu.mag)
             s.imu_t = t_imu
             s.imu_fresh_t = sample.t
@@ -350,7 +361,7 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
     vx = vy = wz = 0.0
     expired = False
     if cmd is not None and cmd.moving:
-        if cmd.expired(sample.t, p.ttl):
+        if cmd.expired(sample.t, p.ttl, p.ttl_max):
             expired = True
         else:
             vx, vy, wz = cmd.vx, cmd.vy, cmd.yaw_rate

@@ -133,9 +133,11 @@ class HalController:
     call). With ``auto_arm`` (simulation, tests) it arms itself and ignores the
     command source until the controller is ``ready``; without it (the robot
     service) the source is asked from the first tick, so the operator arms.
-    ``command_source(t_since_ready)`` (0 before ready) is asked every tick and
-    its commands are stamped with the current clock time (a source says only
-    what it wants now).
+    ``command_source(t_since_ready)`` (0 before ready) is asked every tick; each
+    new command object it returns is stamped with the current clock time (a
+    source says only what it wants now). Returning the *same* object again
+    does not refresh it: its twist expires after its ttl and its mode request
+    is acted on once.
 
     name = "controller" (for run summaries); ``state`` is the ControllerState;
     ``t_ready``, ``imu_errors``, ``bus_errors``, ``compute_max`` and ``record``
@@ -163,6 +165,8 @@ class HalController:
         self._bus_ok = True
         self._armed = not auto_arm
         self._auto_arm = auto_arm
+        self._src_last: Optional[Command] = None      # last object the source returned
+        self._src_stamped: Optional[Command] = None   # ... and its stamped copy
         # the inputs and output of the last tick (telemetry / replay logs)
         self.last_sample: Optional[ctl.Sample] = None
         self.last_command: Optional[Command] = None
@@ -198,10 +202,19 @@ class HalController:
                 self._armed = True
         else:
             # an operator-armed robot (auto_arm=False) listens from the start
-            cmd = self.command_source(0.0 if self.t_ready is None else now - self.t_ready)
-            if cmd is not None and cmd.t != now:
-                cmd = Command(vx=cmd.vx, vy=cmd.vy, yaw_rate=cmd.yaw_rate, mode=cmd.mode, t=now,
-                              ttl=cmd.ttl, leg=cmd.leg)
+            src = self.command_source(0.0 if self.t_ready is None else now - self.t_ready)
+            # Stamp a command once, when the source hands over a new object: a
+            # source that keeps returning the same object is not a live source, so
+            # its twist must expire (ttl from the first stamp) and its mode request
+            # must not fire again every tick.
+            if src is None:
+                cmd = None
+            elif src is self._src_last:
+                cmd = self._src_stamped
+            else:
+                cmd = Command(vx=src.vx, vy=src.vy, yaw_rate=src.yaw_rate, mode=src.mode,
+                              t=now, ttl=src.ttl, leg=src.leg)
+                self._src_last, self._src_stamped = src, cmd
         self.last_sample, self.last_command, self.last_dt = sample, cmd, dt
         c0 = time.perf_counter()
         _, targets, rec = ctl.step(s, sample, cmd, dt)

@@ -15,7 +15,9 @@ is a ``Decision`` whose ``action`` is the most severe of all active faults:
 Faults (name: trigger -> action, latched?)
 
     imu           N consecutive IMU read failures           -> SIT,    latched
-    bus           N consecutive servo-bus write failures    -> DISARM, latched
+    bus           N consecutive servo-bus write failures    -> HOLD,   latched
+                  (not DISARM: the servos hold their last targets on their own; a
+                  torque-off sent when the link comes back would drop the robot)
     tilt          max(|pitch|, |roll|) > tilt_sit           -> SIT,    latched
     tilt_high     max(|pitch|, |roll|) > tilt_crouch        -> CROUCH, clears below
     margin        stability margin < margin_min, N ticks    -> HOLD,   latched
@@ -37,7 +39,7 @@ from typing import Dict, NamedTuple, Optional, Tuple
 NONE, HOLD, CROUCH, SIT, DISARM = 0, 1, 2, 3, 4
 ACTION_NAMES = ("none", "hold", "crouch", "sit", "disarm")
 FAULT_ACTION = {
-    "imu": SIT, "bus": DISARM, "tilt": SIT, "tilt_high": CROUCH, "margin": HOLD,
+    "imu": SIT, "bus": HOLD, "tilt": SIT, "tilt_high": CROUCH, "margin": HOLD,
     "ik": HOLD, "battery": SIT, "command_timeout": HOLD, "calibration": DISARM,
     "legs": SIT,
 }
@@ -114,9 +116,13 @@ def init_supervisor(params: SupervisorParams, failed_leg: int = -1) -> Superviso
 
 
 def clear_faults(state: SupervisorState) -> SupervisorState:
-    """Operator reset: forget latched faults and counters (the failed leg stays marked)."""
+    """Operator reset: forget the latched faults (the failed leg stays marked).
+
+    The consecutive-failure counters are kept: a fault that is still present
+    latches again at once, so resending "reset" cannot keep a dead IMU or bus
+    from ever latching.
+    """
     state.latched.clear()
-    state.imu_bad = state.bus_bad = state.margin_bad = state.ik_bad = state.battery_bad = 0
     return state
 
 

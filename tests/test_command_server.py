@@ -66,3 +66,21 @@ def test_second_controller_cannot_share_the_port():
             CommandReceiver(clock, port=rx.address[1])
     finally:
         rx.close()
+
+
+def test_an_estop_is_never_lost_behind_a_twist_stream():
+    clock = FakeClock(1.0)
+    rx = CommandReceiver(clock, port=0)
+    host, port = rx.address
+    try:
+        for obj in ({"vy": 0.08}, {"mode": "arm"}, {"mode": "disarm"}, {"vy": 0.08},
+                    {"mode": "sit"}, {"vy": 0.05}):
+            send_command(obj, host, port)
+        time.sleep(0.05)
+        first = rx.poll()
+        assert first.mode == "disarm"                # the most severe request, first
+        second = rx.poll()
+        assert second is not None and second.mode is None and second.vy == 0.05
+        assert rx.poll() is None
+    finally:
+        rx.close()

@@ -28,6 +28,8 @@ class Driver:
             self.t += self.dt
             if imu is not None and imu.t != self.t:      # a fresh sample every tick
                 imu = dataclasses.replace(imu, t=self.t)
+            if cmd is not None and cmd.mode is None and cmd.ttl is not None and cmd.ttl > 1.0:
+                cmd = dataclasses.replace(cmd, t=self.t)  # a live source keeps re-sending
             smp = ctl.Sample(t=self.t, imu=imu, bus_ok=bus_ok, joints=self.joints, voltage=8.0)
             self.s, q, rec = ctl.step(self.s, smp, cmd, self.dt)
             assert q.shape == (6, 3) and np.all(np.isfinite(q))
@@ -297,3 +299,43 @@ def test_a_frozen_imu_is_an_imu_fault(robot):
         smp = ctl.Sample(t=d.t, imu=frozen, bus_ok=True, voltage=8.0)
         d.s, _, rec = ctl.step(d.s, smp, None, d.dt)
     assert "imu" in rec["faults"]
+
+
+def test_no_command_outlives_the_ttl_cap(robot):
+    """A client asking for ttl=1e9 still stops after loop.command_ttl_max_s."""
+    d = Driver(robot)
+    d.tick(Command(mode="arm", t=d.t))
+    d.until("ready")
+    once = Command(vy=0.08, t=d.t, ttl=0.9)         # <= 1 s: the Driver does not re-stamp
+    d.tick(once, n=50)
+    assert d.recs[-1]["state"] == "walking"
+    forever = Command(vy=0.08, t=d.t, ttl=1e9)
+    d.s.last_cmd = None
+    d.s, _, _ = ctl.step(d.s, ctl.Sample(t=d.t, imu=dataclasses.replace(LEVEL, t=d.t),
+                                         voltage=8.0), forever, d.dt)
+    for _ in range(int(4.0 / d.dt)):                # nobody re-sends for 4 s
+        d.tick(None)
+    assert d.recs[-1]["state"] == "ready"           # without the cap: still walking
+
+
+def test_sit_while_calibrating_disarms_instead_of_standing_up(robot):
+    d = Driver(robot)
+    d.tick(Command(mode="arm", t=d.t))
+    assert d.tick()["state"] == "calibrating"
+    d.tick(Command(mode="sit", t=d.t))
+    for _ in range(int(5.0 / d.dt)):
+        rec = d.tick()
+        assert rec["state"] == "disarmed" and not rec["torque"]
+
+
+def test_a_stalled_tick_does_not_make_the_stand_up_ramp_jump(robot):
+    d = Driver(robot)
+    d.tick(Command(mode="arm", t=d.t))
+    d.until("standing_up")
+    d.tick(n=5)
+    before = d.targets[-1].copy()
+    d.t += 0.5 + d.dt                                 # the loop stalled for half a second
+    smp = ctl.Sample(t=d.t, imu=dataclasses.replace(LEVEL, t=d.t), voltage=8.0)
+    d.s, q, _ = ctl.step(d.s, smp, None, 0.5 + d.dt)
+    jump = np.abs(q - before).max()
+    assert jump <= robot.loop.stand_joint_speed * 3 * robot.dt + 1e-9   # <= ~2 periods' worth

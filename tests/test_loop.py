@@ -90,7 +90,10 @@ def test_run_arms_stands_walks_and_stops_on_the_fake_hal(robot):
     assert hal.servos.torque.all()
 
 
-def test_run_survives_bus_errors_and_the_supervisor_disarms(robot):
+def test_run_survives_bus_errors_and_holds_without_dropping_the_robot(robot):
+    """A bus fault stops the walk (HOLD, latched) but never switches torque off: the
+    servos hold their last targets, and a torque-off sent when the link comes back
+    would drop the robot."""
     hal = fake_hal()
     recs = []
 
@@ -98,11 +101,11 @@ def test_run_survives_bus_errors_and_the_supervisor_disarms(robot):
         if 0.5 < t < 0.6:
             hal.servos.fail_next = 10
         return Command(vy=0.05)
-    st = loop.run(hal, robot, source, 3.0, on_tick=lambda r, s: recs.append(r))
+    st = loop.run(hal, robot, source, 4.0, on_tick=lambda r, s: recs.append(r))
     assert st.bus_errors >= robot.supervisor.bus_fault_ticks
-    assert st.final_state == "disarmed"
-    assert "bus" in st.faults
-    assert not hal.servos.torque.any()
+    assert "bus" in st.faults and st.final_state == "ready"     # stopped walking, standing
+    assert hal.servos.torque.all()
+    assert recs[-1]["action"] == "hold"
 
 
 def test_hal_controller_can_be_driven_by_another_scheduler(robot):
@@ -118,3 +121,22 @@ def test_hal_controller_can_be_driven_by_another_scheduler(robot):
     assert dts[0] == 0.0 and np.allclose(dts[1:], 0.01)
     assert hc.t_ready is not None and hc.record["state"] == "walking"
     assert len(hal.servos.writes) > 0
+
+
+def test_a_source_holding_one_command_object_does_not_keep_it_alive(robot):
+    """A stuck source returning the same Command forever: the twist expires (ttl from
+    the first stamp) and a held mode request fires once, not every tick."""
+    from hexapod.firmware_py import loop as floop
+    from hexapod.firmware_py.commands import Command
+    from hexapod.hal.fake import fake_hal
+    hal = fake_hal(limits=robot.limits_per_joint)
+    held = Command(vy=0.08, ttl=0.2)
+    hc = floop.HalController(hal, robot, lambda t: held, auto_arm=True)
+    states = []
+    floop.RateLoop(hal.clock, robot.dt).run(
+        lambda now, dt: (states.append(hc.tick(now, dt)["state"]), True)[1],
+        max_ticks=int(12.0 / robot.dt))
+    assert "walking" in states
+    assert states[-1] == "ready"          # stopped by itself: the held twist expired
+    first_walk = states.index("walking")
+    assert states[first_walk:].count("walking") < int(3.0 / robot.dt)

@@ -4,10 +4,12 @@ Operator arms over UDP, walks, then SIGINT: the robot sits down and the service
 exits cleanly. Runs in real time (~10 s), hence slow.
 """
 import os
+import queue
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -25,16 +27,30 @@ def _free_port():
     return port
 
 
-def _wait_for(proc, lines, text, timeout):
+def _reader(proc):
+    """Lines of the child's stdout on a queue (readline alone would block past a timeout)."""
+    q = queue.Queue()
+
+    def pump():
+        for line in proc.stdout:
+            q.put(line)
+        q.put(None)
+    threading.Thread(target=pump, daemon=True).start()
+    return q
+
+
+def _wait_for(q, lines, text, timeout):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
-        line = proc.stdout.readline()
-        if line:
-            lines.append(line.rstrip())
-            if text in line:
-                return True
-        elif proc.poll() is not None:
+        try:
+            line = q.get(timeout=max(0.01, end - time.monotonic()))
+        except queue.Empty:
             return False
+        if line is None:
+            return False
+        lines.append(line.rstrip())
+        if text in line:
+            return True
     return False
 
 
@@ -46,21 +62,21 @@ def test_service_arms_walks_and_sits_down_on_sigint(tmp_path):
          "--listen", "127.0.0.1:%d" % port, "--log-dir", str(tmp_path)],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1)
     lines = []
+    out = _reader(proc)
     try:
-        assert _wait_for(proc, lines, "state: disarmed", 20), lines
+        assert _wait_for(out, lines, "state: disarmed", 20), lines
         # nothing happens until the operator arms it
-        time.sleep(0.5)
-        assert not any("calibrating" in x for x in lines)
+        assert not _wait_for(out, lines, "calibrating", 0.7)
         assert send_command({"mode": "arm"}, "127.0.0.1", port) is None
-        assert _wait_for(proc, lines, "state: ready", 20), lines
+        assert _wait_for(out, lines, "state: ready", 20), lines
         bad = send_command({"mode": "dance"}, "127.0.0.1", port, wait_reply=2.0)
         assert bad is not None and "unknown command mode" in bad["error"]
         send_command({"vy": 0.05}, "127.0.0.1", port)
-        assert _wait_for(proc, lines, "state: walking", 5), lines
+        assert _wait_for(out, lines, "state: walking", 5), lines
         proc.send_signal(signal.SIGINT)
-        assert _wait_for(proc, lines, "state: sitting", 5), lines
-        assert _wait_for(proc, lines, "state: disarmed", 20), lines
-        assert _wait_for(proc, lines, "hexapod run: stopped in state disarmed", 10), lines
+        assert _wait_for(out, lines, "state: sitting", 5), lines
+        assert _wait_for(out, lines, "state: disarmed", 20), lines
+        assert _wait_for(out, lines, "hexapod run: stopped in state disarmed", 10), lines
         assert proc.wait(10) == 0
     finally:
         if proc.poll() is None:

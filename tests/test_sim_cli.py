@@ -62,7 +62,7 @@ def test_bench_sim_json(capsys):
         assert rep[case]["sim_s_per_wall_s"] > 0
     assert "open-loop" in rep["walking"]["driver"]
     closed = rep["walking_controller"]
-    assert "skipped" in closed or closed["sim_s"] >= 0.5
+    assert closed["sim_s"] >= 0.5 and closed["sim_s_per_wall_s"] > 0 and not closed["fell"]
 
 
 def test_png_and_video(tmp_path):

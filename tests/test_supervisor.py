@@ -28,7 +28,7 @@ def test_healthy_robot_may_walk(robot):
 
 @pytest.mark.parametrize("change,ticks,fault,action", [
     (dict(imu_ok=False), 4, "imu", sv.SIT),
-    (dict(bus_ok=False), 2, "bus", sv.DISARM),
+    (dict(bus_ok=False), 2, "bus", sv.HOLD),
     (dict(pitch=math.radians(45)), 1, "tilt", sv.SIT),
     (dict(margin=-0.001), 3, "margin", sv.HOLD),
     (dict(ik_ok=False), 2, "ik", sv.HOLD),
@@ -77,8 +77,8 @@ def test_expired_walk_command_holds_and_clears():
 
 
 def test_most_severe_action_wins_and_five_leg_is_reported():
-    s, d = feed(OK._replace(margin=-1.0, bus_ok=False, failed_leg=2), 3)
-    assert d.action == sv.DISARM and set(d.latched) == {"bus", "margin"}
+    s, d = feed(OK._replace(margin=-1.0, bus_ok=False, failed_leg=2, imu_ok=False), 4)
+    assert d.action == sv.SIT and set(d.latched) == {"bus", "margin", "imu"}
     assert d.five_leg == 2
 
 
@@ -92,3 +92,17 @@ def test_command_ttl():
         Command(ttl=0.0)
     with pytest.raises(ValueError, match="leg"):
         Command(mode="fail_leg", leg=7)
+
+
+def test_resending_reset_cannot_keep_a_dead_imu_from_latching():
+    s = sv.init_supervisor(P)
+    bad = OK._replace(imu_ok=False)
+    latched_at = None
+    for k in range(10):
+        s, d = sv.supervise(P, s, bad)
+        if "imu" in d.latched and latched_at is None:
+            latched_at = k
+        s = sv.clear_faults(s)                     # an operator (or a bug) spamming reset
+    assert latched_at == P.imu_fault_ticks - 1     # latched on time despite the resets
+    s, d = sv.supervise(P, s, bad)
+    assert "imu" in d.latched                      # and again at once after each reset

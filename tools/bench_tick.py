@@ -52,7 +52,6 @@ def measure(cfg, ticks: int = 20000, slope_deg: float = 10.0, controller=None, s
     noise_g = rng.normal(0.0, 0.002, (ticks, 3))
     samples = [ImuSample(t=t + (k + 1) * dt, accel=acc + noise_a[k], gyro=noise_g[k])
                for k in range(ticks)]
-    walk = Command(vy=0.1, t=t, ttl=1e9)
     times = np.empty(ticks)
     perf = time.perf_counter
     states = {}
@@ -60,6 +59,7 @@ def measure(cfg, ticks: int = 20000, slope_deg: float = 10.0, controller=None, s
     for k in range(ticks):
         t += dt
         smp = ctl.Sample(t=t, imu=samples[k], voltage=8.0)
+        walk = Command(vy=0.1, t=t)          # a live source: a fresh command every tick
         c0 = perf()
         s, q, rec = ctl.step(s, smp, walk, dt)
         times[k] = perf() - c0

@@ -155,10 +155,7 @@ def run_sim(args: argparse.Namespace) -> int:
         walk = _time_case(cfg, args.terrain, TripodOpenLoop, args.duration, args.seed)
     except ValueError as exc:
         raise CommandError(str(exc))
-    try:
-        closed = _time_controller(cfg, args.terrain, args.duration, args.seed)
-    except ImportError as exc:       # controller not available in this tree
-        closed = {"skipped": "controller not importable: %s" % exc}
+    closed = _time_controller(cfg, args.terrain, args.duration, args.seed)
     rep = {
         "benchmark": "sim",
         "mujoco": mujoco.__version__,
@@ -182,9 +179,6 @@ def run_sim(args: argparse.Namespace) -> int:
     else:
         for k in ("standing", "walking", "walking_controller"):
             c = rep[k]
-            if "skipped" in c:
-                print("%-18s skipped: %s" % (k, c["skipped"]))
-                continue
             print("%-18s %-12s %6.1f sim s / wall s  (%.1f s in %.2f s wall, fell=%s)"
                   % (k, c["terrain"], c["sim_s_per_wall_s"], c["sim_s"], c["wall_s"], c["fell"]))
         print(rep["note"])

@@ -13,10 +13,13 @@ commands are JSON datagrams on UDP (``tools/command_server.py``)::
 
 Shutdown (SIGINT / SIGTERM, e.g. ``systemctl stop``): the controller is asked
 to sit, the loop runs until it is disarmed (at most ``--sit-timeout`` s), then
-the HAL is closed (the board driver sends stop). An exception inside the loop
-takes the same path before it is re-raised, so a bug never leaves the servos
-holding a walking pose with no controller. Telemetry (every tick, JSON lines)
-goes to ``--log-dir`` off the control thread.
+the HAL is closed (the board driver sends its stop frame). A second signal
+stops at once. An exception inside the loop cannot sit the robot down (the
+controller is what failed): the HAL is closed at once (stop frame, port
+released) and the exception re-raised, so systemd logs it and restarts the
+service, which waits, disarmed, for the operator. Telemetry (every tick, JSON
+lines with the inputs, for ``hexapod replay``) goes to ``--log-dir`` off the
+control thread.
 """
 import argparse
 import os

@@ -23,6 +23,7 @@ from typing import Any, Dict, Optional, Tuple
 from hexapod.firmware_py.commands import Command
 
 DEFAULT_PORT = 47800
+_SEVERITY = {"arm": 0, "reset": 1, "fail_leg": 2, "sit": 3, "disarm": 4}
 _KEYS = ("vx", "vy", "yaw_rate", "mode", "ttl", "leg")
 
 
@@ -70,11 +71,21 @@ class CommandReceiver:
         self.address = self.sock.getsockname()   # type: Tuple[str, int]
         self.received = 0
         self.rejected = 0
+        self._pending = None  # type: Optional[Command]
         self.last_error = None  # type: Optional[str]
 
     def poll(self, _t_since_ready: float = 0.0) -> Optional[Command]:
-        """Newest valid command received since the last call, or None."""
-        newest = None
+        """The command to act on this tick, or None.
+
+        Drains the socket. Mode requests win over twists: if several datagrams
+        arrived since the last tick, the most severe mode request (disarm > sit >
+        fail_leg > reset > arm) is returned now and the newest twist that came
+        after it on the next call -- an e-stop is never lost behind a joystick
+        stream. Otherwise the newest twist wins.
+        """
+        newest = self._pending
+        self._pending = None
+        mode_cmd = None
         while True:
             try:
                 data, sender = self.sock.recvfrom(4096)
@@ -83,7 +94,7 @@ class CommandReceiver:
             except OSError:
                 break
             try:
-                newest = parse_command(data, self.clock.now())
+                cmd = parse_command(data, self.clock.now())
                 self.received += 1
             except ValueError as exc:
                 self.rejected += 1
@@ -92,6 +103,16 @@ class CommandReceiver:
                     self.sock.sendto(json.dumps({"error": str(exc)}).encode(), sender)
                 except OSError:
                     pass
+                continue
+            if cmd.mode is not None:
+                if mode_cmd is None or _SEVERITY[cmd.mode] >= _SEVERITY[mode_cmd.mode]:
+                    mode_cmd = cmd
+                newest = None            # a twist sent before the mode request is stale
+            else:
+                newest = cmd
+        if mode_cmd is not None:
+            self._pending = newest
+            return mode_cmd
         return newest
 
     __call__ = poll
