@@ -105,6 +105,7 @@ class I2cImu(Imu):
         self.stale_reads = (max(20, int(0.25 * self.rate_hz)) if stale_reads is None
                             else int(stale_reads))
         self._last_raw: Optional[Tuple[int, ...]] = None
+        self._t_fresh = 0.0
         self._same = 0
         self._needs_init = False
         self.stats = {"reads": 0, "retries": 0, "failures": 0, "mag_samples": 0,
@@ -215,7 +216,12 @@ class I2cImu(Imu):
                                % (self.where, self._same + 1))
         else:
             self._last_raw, self._same = raw, 0
-        t = self._clock()
+            self._t_fresh = self._clock()
+        # An unchanged raw sample keeps the time stamp of when it first came:
+        # the controller then sees a held sample (not integrated twice) and
+        # counts a frozen chip as an IMU failure after IMU_STALE_S, long before
+        # stale_reads above re-initialises it.
+        t = self._t_fresh if raw == self._last_raw and self._same > 0 else self._clock()
         mag = None
         if self.mag_ok and self._tick % self.mag_every == 0:
             try:

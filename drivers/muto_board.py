@@ -390,6 +390,7 @@ class MutoServoBus(ServoBus):
         self.safe_pose = safe_pose
         self.last_command_deg: Optional[np.ndarray] = None
         self.on_close: List[Callable[[], None]] = []    # e.g. stop the battery poller first
+        self._torque_on: Optional[bool] = None          # last all-servo torque command
 
     def write_joint_targets(self, q: np.ndarray, move_time: float) -> BusWriteResult:
         data, cmd, clamped, t = self.codec.encode_update(q, move_time)
@@ -402,6 +403,13 @@ class MutoServoBus(ServoBus):
     def set_torque(self, enabled: bool, joint: Optional[Tuple[int, int]] = None) -> None:
         if joint is None:
             self.board.torque(enabled)
+            if not enabled:
+                # The all-servos id (hardware.board.torque_all_id) is unverified and a
+                # wrong one is a silent no-op: torque-off (the e-stop) is also sent
+                # to every servo by id (18 frames, ~19 ms), so it cannot be lost.
+                for sid in self.codec.ids.ravel():
+                    self.board.torque(False, int(sid))
+            self._torque_on = bool(enabled)
         else:
             leg, j = joint
             self.board.torque(enabled, int(self.codec.ids[leg, j]))
@@ -417,7 +425,10 @@ class MutoServoBus(ServoBus):
             except Exception:  # noqa: BLE001 - closing must go on
                 pass
         try:
-            if self.board.connected:
+            # The stop frame (0x11, "stop, feet down") ends firmware gaits, which this
+            # controller never starts; what it does to servos whose torque is off is
+            # VERIFY ON ROBOT, so it is not sent after a disarm.
+            if self.board.connected and self._torque_on is not False:
                 self.board.stop()
                 if self.safe_pose is not None:
                     self.write_joint_targets(self.safe_pose, 1.0)

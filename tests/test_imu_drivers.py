@@ -245,3 +245,17 @@ def test_missing_i2c_bus_is_a_clear_error():
     d["hardware"]["imu"]["i2c_bus"] = 250
     with pytest.raises(ImuError, match="cannot open I2C bus /dev/i2c-250"):
         make_imu(parse_robot_config(d))
+
+
+def test_a_frozen_chip_keeps_its_time_stamp_so_the_controller_sees_it_stale():
+    clock = Clock()
+    bus = emulated_imu_bus("icm20948", clock=clock, noise_lsb=0)
+    imu = make_imu(make_cfg("icm20948"), bus=bus, clock=clock, sleep=lambda s: None,
+                   stale_reads=50)
+    clock.t += 0.005
+    first = imu.read()
+    stamps = []
+    for _ in range(10):                       # noise-free: the same raw data every read
+        clock.t += 0.01
+        stamps.append(imu.read().t)
+    assert stamps == [first.t] * 10           # a held sample, not ten fresh ones

@@ -429,3 +429,23 @@ def test_write_timeout_is_a_bus_error_but_not_a_disconnect(emu, cfg):
     emu.paused = False
     time.sleep(0.2)
     assert board.read_battery_percent() == 90  # the link works again
+
+
+def test_torque_off_reaches_every_servo_even_if_the_all_id_is_wrong(emu, cfg):
+    """torque_all_id is unverified: a board that ignores it must still go limp on an
+    e-stop, because torque-off is also sent to every servo by id."""
+    board = MutoBoard(cfg, port=emu.device)
+    bus = MutoServoBus(cfg, board)
+    bus.set_torque(True)
+    n = emu.frames_received
+    orig = emu._write
+
+    def ignore_all_id(fr):                         # this board does not know 0xFE
+        if fr.addr == P.ADDR_TORQUE_OFF and fr.data[0] in (0x00, 0xFE):
+            return
+        orig(fr)
+    emu._write = ignore_all_id
+    bus.set_torque(False)
+    assert emu.wait_frames(n + 19)
+    assert not any(emu.snapshot()["torque"].values())
+    bus.close()
