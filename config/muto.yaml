@@ -112,6 +112,8 @@ loop:
   calibration_timeout_s: 10   # arming gives up if the IMU does not calibrate/converge
   command_ttl_s: 0.5          # a walk command without its own ttl expires after this
   command_ttl_max_s: 1.0      # ... and none lives longer than this, whatever ttl it asks for
+  require_joint_readback: true  # stand up only from joint angles read back from the servos
+                              # (never from a guessed pose: a robot left standing would drop)
   compensation_overflow: shift  # walking, the joints leave little room to tilt the body:
                                 # shift = do the rest of the posture correction as a body
                                 # shift with the same CoG effect | clip = drop it

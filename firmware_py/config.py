@@ -105,6 +105,7 @@ SCHEMA = Map({
         "calibration_timeout_s": (Num(gt=0, hi=600), 10.0),
         "command_ttl_s": (Num(gt=0, hi=60), 0.5),
         "command_ttl_max_s": (Num(gt=0, hi=60), 1.0),
+        "require_joint_readback": (Bool(), False),
         "compensation_overflow": (Str(("clip", "shift")), "shift"),
     }),
     "gait": Map({
@@ -296,6 +297,7 @@ class LoopConfig:
     calibration_timeout: float = 10.0  # s
     command_ttl: float = 0.5          # s, default lifetime of a command
     command_ttl_max: float = 1.0      # s, no command lives longer, whatever its own ttl
+    require_joint_readback: bool = False  # refuse to stand up without reading the joints
     compensation_overflow: str = "shift"  # shift | clip (see controller.py)
 
 
@@ -534,6 +536,7 @@ def _build(d: Dict[str, Any], source: str) -> RobotConfig:
             sit_ride_height=lp["sit_ride_height_mm"] * mm, crouch_drop=lp["crouch_drop_mm"] * mm,
             calibration_timeout=lp["calibration_timeout_s"], command_ttl=lp["command_ttl_s"],
             command_ttl_max=lp["command_ttl_max_s"],
+            require_joint_readback=lp["require_joint_readback"],
             compensation_overflow=lp["compensation_overflow"]),
         supervisor=SupervisorConfig(
             tilt_crouch=sv["tilt_crouch_deg"] * deg, tilt_sit=sv["tilt_sit_deg"] * deg,

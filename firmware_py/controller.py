@@ -82,6 +82,7 @@ BACKOFF_ITERATIONS = 5   # posture back-off bisection steps at a joint limit
 SHIFT_TIME = 1.0        # s, five-leg transition: body shift, then leg lift (each)
 IMU_STALE_S = 0.1       # s without a new IMU sample = an IMU failure this tick
 MAX_DT_PERIODS = 2.0    # a tick never advances ramps/slews by more than this many periods
+READBACK_MAX_AGE_S = 1.0  # the joint read-back that starts the stand-up ramp is this fresh
 
 
 class Sample(NamedTuple):
@@ -142,6 +143,7 @@ class ControllerParams:
         self.stand_speed = cfg.loop.stand_joint_speed
         self.cal_timeout = cfg.loop.calibration_timeout
         self.ttl = cfg.loop.command_ttl
+        self.require_readback = bool(getattr(cfg.loop, "require_joint_readback", False))
         self.ttl_max = max(float(getattr(cfg.loop, "command_ttl_max", self.ttl)), self.ttl)
         self.crouch_drop = cfg.loop.crouch_drop
         self.heading_gain = float(getattr(cfg.gait, "heading_hold_gain", 0.0))
@@ -214,7 +216,7 @@ class ControllerState:
                  "ramp_q0", "ramp_q1", "ramp_T", "ramp_t", "crouch", "comp_rx", "comp_ry",
                  "pivot", "margin", "ik_ok", "last_cmd", "cal_t", "trans_from", "trans_to",
                  "trans_stage", "trans_t", "ticks", "stance", "heading_ref", "shift_x",
-                 "shift_y", "park_blend", "imu_t", "imu_fresh_t")
+                 "shift_y", "park_blend", "imu_t", "imu_fresh_t", "readback_t")
 
     def __init__(self, params: ControllerParams, q_initial: Optional[np.ndarray] = None):
         p = params
@@ -249,6 +251,7 @@ class ControllerState:
         self.park_blend = 0.0    # failed foot: 0 follows the body pose (on the ground), 1 body-fixed
         self.imu_t: Optional[float] = None      # time stamp of the last IMU sample used
         self.imu_fresh_t = 0.0                   # loop time when a new IMU sample last came
+        self.readback_t: Optional[float] = None  # last joint read-back while calibrating
 
     def copy(self) -> "ControllerState":
         c = ControllerState.__new__(ControllerState)
@@ -299,6 +302,7 @@ def _handle_mode_request(s: ControllerState, cmd: Command, sample: Sample) -> No
         if not s.sup.latched:
             s.mode = CALIBRATING
             s.cal_t = 0.0
+            s.readback_t = None
             s.att = attitude.start_gyro_calibration(s.params.ap, s.att)
     elif m == "sit" and s.mode in (STANDING_UP, READY, WALKING, FIVE_LEG_TRANSITION):
         s.mode = SITTING
@@ -401,13 +405,22 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
         torque = False
         if sample.joints is not None:
             s.q_cmd = np.array(sample.joints, float)
+            s.readback_t = sample.t
         targets = s.q_cmd
         s.cal_t += dt
         att = s.att                       # a request this tick may have restarted it
         if att.calibrated and att.converged and not att.calibrating:
-            s.mode = STANDING_UP
-            _start_ramp(s, s.q_cmd, p.q_stand)
-            torque = True
+            if p.require_readback and (s.readback_t is None
+                                       or sample.t - s.readback_t > READBACK_MAX_AGE_S):
+                # Without knowing where the legs are, the stand-up ramp would start
+                # from a guess (the sitting pose): a robot left standing would drop.
+                s.sup.latch("readback", "no joint read-back from the servos before "
+                                        "standing up (loop.require_joint_readback)")
+                s.mode = DISARMED
+            else:
+                s.mode = STANDING_UP
+                _start_ramp(s, s.q_cmd, p.q_stand)
+                torque = True
         elif s.cal_t > p.cal_timeout:
             s.sup.latch("calibration", "IMU not calibrated/converged after %.1f s" % s.cal_t)
             s.mode = DISARMED

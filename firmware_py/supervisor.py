@@ -25,6 +25,8 @@ Faults (name: trigger -> action, latched?)
     battery       voltage < battery_low for N ticks         -> SIT,    latched
     command_timeout  a moving command has expired           -> HOLD,   clears with a fresh command
     calibration   IMU not calibrated in time (controller)  -> DISARM, latched
+    readback      no joint read-back before standing up     -> DISARM, latched
+                  (controller, with loop.require_joint_readback)
     legs          a second leg marked failed (controller)  -> SIT,    latched
 
 A latched fault stays until ``clear_faults`` (the operator's "reset"
@@ -41,6 +43,7 @@ ACTION_NAMES = ("none", "hold", "crouch", "sit", "disarm")
 FAULT_ACTION = {
     "imu": SIT, "bus": HOLD, "tilt": SIT, "tilt_high": CROUCH, "margin": HOLD,
     "ik": HOLD, "battery": SIT, "command_timeout": HOLD, "calibration": DISARM,
+    "readback": DISARM,
     "legs": SIT,
 }
 

@@ -19,7 +19,8 @@ class Driver:
         self.s = ctl.init_controller(cfg, **kw)
         self.dt = cfg.dt
         self.t = 0.0
-        self.joints = joints
+        # the servos report where the legs are (default: sat down), as the real bus does
+        self.joints = self.s.params.q_sit.copy() if joints is None else joints
         self.recs = []
         self.targets = []
 
@@ -339,3 +340,23 @@ def test_a_stalled_tick_does_not_make_the_stand_up_ramp_jump(robot):
     d.s, q, _ = ctl.step(d.s, smp, None, 0.5 + d.dt)
     jump = np.abs(q - before).max()
     assert jump <= robot.loop.stand_joint_speed * 3 * robot.dt + 1e-9   # <= ~2 periods' worth
+
+
+def test_no_stand_up_without_joint_read_back(robot):
+    """After a restart nobody knows where the legs are: without a read-back the ramp
+    would start from a guess, so the controller refuses to stand (latched fault)."""
+    assert robot.loop.require_joint_readback
+    d = Driver(robot)
+    d.joints = None                                    # the servo read-back fails
+    d.tick(Command(mode="arm", t=d.t))
+    for _ in range(int(5.0 / d.dt)):
+        rec = d.tick()
+        assert rec["state"] in ("calibrating", "disarmed") and not rec["torque"]
+    assert "readback" in rec["faults"] and rec["state"] == "disarmed"
+    from hexapod.firmware_py.config import load_yaml_dict, parse_robot_config
+    raw = load_yaml_dict()
+    raw["loop"]["require_joint_readback"] = False      # e.g. a bus without read-back
+    d2 = Driver(parse_robot_config(raw))
+    d2.joints = None
+    d2.tick(Command(mode="arm", t=d2.t))
+    assert d2.until("ready")["state"] == "ready"

@@ -40,7 +40,8 @@ def measure(cfg, ticks: int = 20000, slope_deg: float = 10.0, controller=None, s
     for _ in range(int(60.0 / dt)):            # arm and stand up (bounded)
         t += dt
         level = ImuSample(t=t, accel=np.array([0.0, 0.0, g]), gyro=np.zeros(3))
-        s, _, rec = ctl.step(s, ctl.Sample(t=t, imu=level, voltage=8.0), cmd, dt)
+        s, _, rec = ctl.step(s, ctl.Sample(t=t, imu=level, voltage=8.0, joints=s.params.q_sit),
+                             cmd, dt)
         if rec["state"] == "ready":
             break
     else:
