@@ -19,7 +19,7 @@ import numpy as np
 from hexapod.hal.interfaces import Clock, Hal
 
 from .calibration import Calibration, load_calibration
-from .imu_common import make_imu
+from .imu import make_imu
 from .muto_board import MutoBattery, MutoBoard, MutoServoBus
 
 

@@ -264,16 +264,3 @@ class I2cImu(Imu):
                 self.bus.close()
             except Exception:  # noqa: BLE001
                 pass
-
-
-def make_imu(cfg, bus: Any = None, calibration: Optional[ImuCalibration] = None,
-             **kw: Any) -> I2cImu:
-    """The driver ``cfg.imu_hardware.chip`` names."""
-    chip = cfg.imu_hardware.chip
-    if chip == "icm20948":
-        from .icm20948 import Icm20948
-        return Icm20948(cfg, bus=bus, calibration=calibration, **kw)
-    if chip == "mpu9250":
-        from .mpu9250 import Mpu9250
-        return Mpu9250(cfg, bus=bus, calibration=calibration, **kw)
-    raise ImuError("unknown IMU chip %r (hardware.imu.chip: icm20948 | mpu9250)" % (chip,))

@@ -8,7 +8,8 @@ import pytest
 from hexapod.drivers.calibration import (CalibrationError, ImuCalibration,
                                          imu_calibration_from_samples)
 from hexapod.drivers.emulate_imu import emulated_imu_bus
-from hexapod.drivers.imu_common import GRAVITY, make_imu
+from hexapod.drivers.imu import make_imu
+from hexapod.drivers.imu_common import GRAVITY
 from hexapod.firmware_py.config import load_yaml_dict, parse_robot_config
 from hexapod.hal import Imu, ImuError
 

@@ -28,8 +28,7 @@ def hold_standing(sim, seconds, log=None):
 
 
 def tripod(sim, seconds):
-    from hexapod.tools.cmd_bench import TripodOpenLoop
-    from hexapod.tools.cmd_sim import run_loop
+    from hexapod.tools.sim_runs import TripodOpenLoop, run_loop
     run_loop(sim.cfg, sim, TripodOpenLoop(sim.cfg, sim), seconds)
 
 

@@ -12,7 +12,6 @@ trajectory** until the controller is wired in (the JSON says which).
 """
 import argparse
 import json
-import math
 import time
 
 
@@ -42,50 +41,9 @@ def _register_sim(bsub: "argparse._SubParsersAction") -> None:
     s.set_defaults(func=run_sim)
 
 
-class TripodOpenLoop:
-    """Open-loop tripod joint trajectory (bench stand-in for the controller).
-
-    Legs 0, 2, 4 and 1, 3, 5 alternate; the coxa sweeps +-``amp`` (stance:
-    foot moves backwards, so the body goes forward), the femur lifts by
-    ``lift`` in swing. No IK, no feedback.
-    """
-
-    name = "open-loop tripod joint trajectory (physics cost only)"
-
-    def __init__(self, cfg, sim, period: float = None, amp_deg: float = 10.0,
-                 lift_deg: float = 20.0):
-        import numpy as np
-        from hexapod.firmware_py import kinematics as kin
-        self.np = np
-        self.hal = sim.hal
-        self.dt = cfg.dt
-        self.q0 = kin.standing_joint_angles(cfg)
-        self.period = period or cfg.gait.period
-        self.amp = math.radians(amp_deg)
-        self.lift = math.radians(lift_deg)
-        # +coxa swings a right leg's foot forward, a left leg's backward
-        self.side = np.array([1.0 if math.cos(leg.yaw) > 0 else -1.0 for leg in cfg.geometry.legs])
-        self.group = np.array([0, 1, 0, 1, 0, 1])
-
-    def joints(self, t: float):
-        np = self.np
-        ph = (t / self.period + 0.5 * self.group) % 1.0
-        swing = ph >= 0.5
-        s = np.where(swing, (ph - 0.5) * 2.0, ph * 2.0)          # 0..1 within the phase
-        fwd = np.where(swing, -1.0 + 2.0 * s, 1.0 - 2.0 * s)     # stance: +1 -> -1
-        q = self.q0.copy()
-        q[:, 0] += self.side * self.amp * fwd
-        q[:, 1] -= np.where(swing, self.lift * np.sin(math.pi * s), 0.0)
-        return q
-
-    def tick(self, t: float) -> None:
-        self.hal.imu.read()
-        self.hal.servos.write_joint_targets(self.joints(t), self.dt)
-
-
 def _time_case(cfg, terrain: str, driver_factory, duration: float, seed: int) -> dict:
     from hexapod.sim_hal import SimHal
-    from hexapod.tools.cmd_sim import run_loop
+    from hexapod.tools.sim_runs import run_loop
     sim = SimHal(cfg, terrain=terrain, seed=seed, realism=True)
     driver = driver_factory(cfg, sim)
     p0 = sim.truth.body_position()
@@ -140,7 +98,7 @@ def run_sim(args: argparse.Namespace) -> int:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from hexapod.firmware_py.config import load_robot_config
     from hexapod.tools.cli import CommandError
-    from hexapod.tools.cmd_sim import StandDriver
+    from hexapod.tools.sim_runs import StandDriver, TripodOpenLoop
     try:
         import mujoco
         from hexapod.sim_hal import SimParams

@@ -232,7 +232,7 @@ def run_imu(args: argparse.Namespace) -> int:
 
     from hexapod.drivers.calibration import (CalibrationError, imu_calibration_from_samples,
                                              load_calibration, save_calibration)
-    from hexapod.drivers.imu_common import make_imu
+    from hexapod.drivers.imu import make_imu
     from hexapod.firmware_py.config import load_robot_config
     from hexapod.hal import ImuError
     from hexapod.tools.cli import CommandError

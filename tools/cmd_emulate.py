@@ -94,7 +94,7 @@ def run_imu(args: argparse.Namespace) -> int:
 
     from hexapod.drivers.calibration import load_calibration
     from hexapod.drivers.emulate_imu import emulated_imu_bus
-    from hexapod.drivers.imu_common import make_imu
+    from hexapod.drivers.imu import make_imu
     from hexapod.firmware_py.config import load_robot_config
     from hexapod.hal import ImuError
     from hexapod.tools.cli import CommandError

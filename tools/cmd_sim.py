@@ -18,22 +18,6 @@ import sys
 import time
 
 
-class StandDriver:
-    """Holds the standing pose: one full servo update per control tick, reads the IMU."""
-
-    name = "stand"
-
-    def __init__(self, cfg, sim):
-        from hexapod.firmware_py import kinematics as kin
-        self.hal = sim.hal
-        self.q = kin.standing_joint_angles(cfg)
-        self.dt = cfg.dt
-
-    def tick(self, t: float) -> None:
-        self.hal.imu.read()
-        self.hal.servos.write_joint_targets(self.q, self.dt)
-
-
 DRIVERS = ("controller", "stand", "tripod")
 
 
@@ -45,32 +29,10 @@ def make_driver(args: argparse.Namespace, cfg, sim):
     """
     name = getattr(args, "driver", "stand")
     if name == "tripod":
-        from hexapod.tools.cmd_bench import TripodOpenLoop
+        from hexapod.tools.sim_runs import TripodOpenLoop
         return TripodOpenLoop(cfg, sim)
+    from hexapod.tools.sim_runs import StandDriver
     return StandDriver(cfg, sim)
-
-
-def run_loop(cfg, sim, driver, duration: float, log=None, video=None, progress=None,
-             dt: float = None) -> int:
-    """Fixed-rate loop on the HAL clock: driver.tick, record, sleep_until. Returns ticks."""
-    clock = sim.hal.clock
-    dt = dt or cfg.dt
-    t0 = clock.now()
-    n = int(round(duration / dt))
-    deadline = t0
-    next_report = 5.0
-    for k in range(n):
-        driver.tick(clock.now())
-        deadline += dt
-        clock.sleep_until(deadline)
-        if log is not None:
-            log.record(sim)
-        if video is not None:
-            video.maybe_capture()
-        if progress is not None and clock.now() - t0 >= next_report - 1e-9:
-            progress(clock.now() - t0, sim)
-            next_report += 5.0
-    return n
 
 
 def run_controller(args: argparse.Namespace, cfg, terrain) -> int:
@@ -187,6 +149,7 @@ def run(args: argparse.Namespace) -> int:
         return run_controller(args, cfg, terrain)
     sim = SimHal(cfg, terrain=terrain, seed=args.seed, realism=not args.no_realism,
                  initial=args.initial)
+    from hexapod.tools.sim_runs import run_loop
     driver = make_driver(args, cfg, sim)
     log = TruthLog()
     log.record(sim, force=True)

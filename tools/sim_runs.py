@@ -222,3 +222,86 @@ def run_walk(cfg, terrain: Any = "flat", duration: float = 20.0, vx: float = 0.0
 
 def print_progress(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
+
+
+# --------------------------------------------------------------------------- open-loop drivers
+# (``hexapod sim --driver stand|tripod`` and ``hexapod bench sim``)
+
+class StandDriver:
+    """Holds the standing pose: one full servo update per control tick, reads the IMU."""
+
+    name = "stand"
+
+    def __init__(self, cfg, sim):
+        from hexapod.firmware_py import kinematics as kin
+        self.hal = sim.hal
+        self.q = kin.standing_joint_angles(cfg)
+        self.dt = cfg.dt
+
+    def tick(self, t: float) -> None:
+        self.hal.imu.read()
+        self.hal.servos.write_joint_targets(self.q, self.dt)
+
+
+class TripodOpenLoop:
+    """Open-loop tripod joint trajectory (bench stand-in for the controller).
+
+    Legs 0, 2, 4 and 1, 3, 5 alternate; the coxa sweeps +-``amp`` (stance:
+    foot moves backwards, so the body goes forward), the femur lifts by
+    ``lift`` in swing. No IK, no feedback.
+    """
+
+    name = "open-loop tripod joint trajectory (physics cost only)"
+
+    def __init__(self, cfg, sim, period: float = None, amp_deg: float = 10.0,
+                 lift_deg: float = 20.0):
+        import numpy as np
+        from hexapod.firmware_py import kinematics as kin
+        self.np = np
+        self.hal = sim.hal
+        self.dt = cfg.dt
+        self.q0 = kin.standing_joint_angles(cfg)
+        self.period = period or cfg.gait.period
+        self.amp = math.radians(amp_deg)
+        self.lift = math.radians(lift_deg)
+        # +coxa swings a right leg's foot forward, a left leg's backward
+        self.side = np.array([1.0 if math.cos(leg.yaw) > 0 else -1.0 for leg in cfg.geometry.legs])
+        self.group = np.array([0, 1, 0, 1, 0, 1])
+
+    def joints(self, t: float):
+        np = self.np
+        ph = (t / self.period + 0.5 * self.group) % 1.0
+        swing = ph >= 0.5
+        s = np.where(swing, (ph - 0.5) * 2.0, ph * 2.0)          # 0..1 within the phase
+        fwd = np.where(swing, -1.0 + 2.0 * s, 1.0 - 2.0 * s)     # stance: +1 -> -1
+        q = self.q0.copy()
+        q[:, 0] += self.side * self.amp * fwd
+        q[:, 1] -= np.where(swing, self.lift * np.sin(math.pi * s), 0.0)
+        return q
+
+    def tick(self, t: float) -> None:
+        self.hal.imu.read()
+        self.hal.servos.write_joint_targets(self.joints(t), self.dt)
+
+
+def run_loop(cfg, sim, driver, duration: float, log=None, video=None, progress=None,
+             dt: float = None) -> int:
+    """Fixed-rate loop on the HAL clock: driver.tick, record, sleep_until. Returns ticks."""
+    clock = sim.hal.clock
+    dt = dt or cfg.dt
+    t0 = clock.now()
+    n = int(round(duration / dt))
+    deadline = t0
+    next_report = 5.0
+    for k in range(n):
+        driver.tick(clock.now())
+        deadline += dt
+        clock.sleep_until(deadline)
+        if log is not None:
+            log.record(sim)
+        if video is not None:
+            video.maybe_capture()
+        if progress is not None and clock.now() - t0 >= next_report - 1e-9:
+            progress(clock.now() - t0, sim)
+            next_report += 5.0
+    return n
