@@ -117,6 +117,7 @@ class BoardEmulator:
         if self._thread is not None:
             self._thread.join(2.0)
             self._thread = None
+        self._drain()          # frames written just before stop (e.g. the close's stop frame)
         self._close_fds()
         if self.link:
             try:
@@ -210,6 +211,27 @@ class BoardEmulator:
                 continue
             if not data:
                 continue
+            with self._lock:
+                self.bytes_received += len(data)
+                frames = self._decoder.feed(data)
+            for fr in frames:
+                self._handle(fr)
+
+    def _drain(self) -> None:
+        """Decode and act on whatever is still in the pty (the reader thread has stopped)."""
+        fd = self._master
+        if fd < 0:
+            return
+        for _ in range(64):
+            try:
+                r, _, _ = select.select([fd], [], [], 0.01)
+                if not r:
+                    return
+                data = os.read(fd, 4096)
+            except (OSError, ValueError):
+                return
+            if not data:
+                return
             with self._lock:
                 self.bytes_received += len(data)
                 frames = self._decoder.feed(data)
