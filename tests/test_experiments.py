@@ -147,3 +147,14 @@ def test_transitions_oracle_option_marks_the_result():
     assert res["results"][0]["crossing_time_s"]["mean"] == 8.0
     with pytest.raises(ValueError, match="footholds"):
         ex.transitions(cfg, trials=1, runner=fake, footholds="magic")
+
+
+def test_oracle_slope_option_and_bad_part():
+    from hexapod.tools.foothold_oracle import oracle_footholds
+    cfg = load_robot_config()
+    res = ex.transitions(cfg, trials=1, terrains=["valley"], arms=["ours"],
+                         runner=lambda cfg, terrain, **kw: _run(), footholds="oracle-slope")
+    assert res["footholds"] == "oracle-slope" and any("slope" in n for n in res["notes"])
+    with pytest.raises(ValueError, match="part"):
+        with oracle_footholds(part="bogus"):
+            pass

@@ -5,7 +5,7 @@
                               [--json] [--out results.json]
     hexapod experiment transitions [--trials 10] [--terrains ridge,valley,flashing]
                                    [--timeout 25] [--speed 0.1] [--arms ours,baseline]
-                                   [--footholds plane|oracle] [--seed 0] [--json]
+                                   [--footholds plane|oracle|oracle-slope] [--seed 0] [--json]
                                    [--out results.json]
 
 Progress (one line per run) goes to stderr, the table (or ``--json``) to
@@ -59,10 +59,11 @@ def register(sub: "argparse._SubParsersAction") -> None:
     t.add_argument("--timeout", type=float, default=25.0,
                    help="simulated walking seconds before a run counts as not crossed "
                         "(default 25)")
-    t.add_argument("--footholds", choices=("plane", "oracle"), default="plane",
+    t.add_argument("--footholds", choices=("plane", "oracle", "oracle-slope"), default="plane",
                    help="plane: the controller as it is (default); oracle: DIAGNOSTIC, feet "
                         "placed on the true simulated surface (what foot contact sensing "
-                        "would give, tools/foothold_oracle.py)")
+                        "would give, tools/foothold_oracle.py); oracle-slope: DIAGNOSTIC, "
+                        "stance plane tilted to the true local ground slope")
     t.set_defaults(func=run)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 

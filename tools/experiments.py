@@ -271,10 +271,13 @@ def slopes(cfg, trials: int = 5, pitches: Sequence[float] = (2, 4, 6), distance:
                       progress, out, meta)
 
 
-def _oracle_runner(runner: Runner) -> Runner:
+FOOTHOLDS = ("plane", "oracle", "oracle-slope")
+
+
+def _oracle_runner(runner: Runner, part: str) -> Runner:
     def run(*a: Any, **k: Any) -> Dict[str, Any]:
         from hexapod.tools.foothold_oracle import oracle_footholds
-        with oracle_footholds() as box:
+        with oracle_footholds(part=part) as box:
             r = runner(*a, **k)
         r["oracle_max_dz_mm"] = round(box["max_abs_dz"] * 1e3, 1)
         return r
@@ -288,18 +291,20 @@ def transitions(cfg, trials: int = 10, terrains: Sequence[str] = TRANSITIONS,
     """Paper Test 2: cross each transition from its start line to its goal line.
 
     ``footholds``: ``plane`` (the controller as it is: every foot on the stance
-    plane) or ``oracle`` (diagnostic: feet moved onto the true surface,
+    plane), ``oracle`` (diagnostic: feet moved onto the true surface,
     ``tools/foothold_oracle.py`` -- what touch-down detection would give; not
-    available on the robot).
+    available on the robot) or ``oracle-slope`` (diagnostic: the stance plane
+    tilted to the best-fit plane of the true surface under the feet -- the most
+    an estimate of the ground slope could give).
     """
     from hexapod.sim_hal import make_terrain
     if not speed > 0 or not timeout > 0:
         raise ValueError("speed and timeout must be > 0 (got %g m/s, %g s)" % (speed, timeout))
-    if footholds not in ("plane", "oracle"):
-        raise ValueError("footholds: expected plane or oracle, got %r" % (footholds,))
+    if footholds not in FOOTHOLDS:
+        raise ValueError("footholds: expected %s, got %r" % (" or ".join(FOOTHOLDS), footholds))
     run = runner or _default_runner()
-    if footholds == "oracle":
-        run = _oracle_runner(run)
+    if footholds != "plane":
+        run = _oracle_runner(run, "plane" if footholds == "oracle-slope" else "residual")
     cases = []
     for name in terrains:
         if name not in TRANSITIONS:
@@ -314,6 +319,10 @@ def transitions(cfg, trials: int = 10, terrains: Sequence[str] = TRANSITIONS,
             "notes": ["success = reached the goal line with outcome ok; crossing time = start "
                       "of walking at the start line to the body crossing the goal line, mean "
                       "over successful trials; a run is stopped after %g s" % timeout]}
+    if footholds == "oracle-slope":
+        meta["notes"].append("footholds=oracle-slope: DIAGNOSTIC, the stance plane is tilted "
+                             "to the best-fit plane of the true simulated surface under the "
+                             "feet (a perfect ground-slope estimate)")
     if footholds == "oracle":
         meta["notes"].append("footholds=oracle: DIAGNOSTIC, the feet are placed on the true "
                              "simulated surface (what touch-down detection would give); the "

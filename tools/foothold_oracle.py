@@ -25,8 +25,19 @@ import numpy as np
 
 
 @contextlib.contextmanager
-def oracle_footholds(plane: bool = True, max_dz: float = 0.04,
-                     rate: float = 0.3) -> Iterator[Dict[str, Any]]:
+def oracle_footholds(plane: bool = True, max_dz: float = 0.04, rate: float = 0.3,
+                     part: str = "residual") -> Iterator[Dict[str, Any]]:
+    """Patch the controller's view of ``gait.step`` for the duration of the block.
+
+    part -- ``residual`` (default): the offsets minus their best-fit plane (or
+            minus the stance-feet mean with ``plane=False``); ``plane``: only
+            the best-fit plane (relative to the stance feet), i.e. the most a
+            perfect estimate of the local ground *slope* -- the best an IMU-based
+            stance-plane adaptation could hope for -- would give.
+    Yields a dict with ``max_abs_dz`` (m) filled in while running.
+    """
+    if part not in ("residual", "plane"):
+        raise ValueError("part: expected residual or plane, got %r" % (part,))
     from hexapod.firmware_py import controller as ctl
     from hexapod.firmware_py import gait, kinematics
     from hexapod.firmware_py import loop as floop
@@ -59,7 +70,11 @@ def oracle_footholds(plane: bool = True, max_dz: float = 0.04,
         w = sim.truth.body_position() + posed @ R.T
         h = sim.terrain.height(w[:, 0], w[:, 1])
         target = (h - w[:, 2]) / max(R[2, 2], 0.3)  # along the body z axis
-        if plane:
+        if part == "plane":
+            A = np.c_[np.ones(6), gp.neutral[:, 0], gp.neutral[:, 1]]
+            fit = A @ np.linalg.lstsq(A, target, rcond=None)[0]
+            target = fit - (fit[stance].mean() if stance.any() else 0.0)
+        elif plane:
             A = np.c_[np.ones(6), gp.neutral[:, 0], gp.neutral[:, 1]]
             target = target - A @ np.linalg.lstsq(A, target, rcond=None)[0]
         elif stance.any():
