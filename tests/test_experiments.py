@@ -125,6 +125,7 @@ def test_oracle_footholds_is_undone_and_flat_needs_no_offsets():
         assert ctl.gait is not gait and ctl.gait.step is not gait.step
         r = run_walk(cfg, "flat", duration=1.5, vy=0.1, seed=0)
         assert box["sim"] is not None and box["state"] is not None
+        assert box["calls"] > 100           # the controller's gait.step went through it
     assert ctl.gait is gait
     assert (shal.SimHal.__init__, floop.HalController.__init__) == inits
     assert r["outcome"] == "ok" and r["distance_made_good_m"] > 0.05

@@ -34,7 +34,7 @@ def oracle_footholds(plane: bool = True, max_dz: float = 0.04, rate: float = 0.3
             the best-fit plane (relative to the stance feet), i.e. the most a
             perfect estimate of the local ground *slope* -- the best an IMU-based
             stance-plane adaptation could hope for -- would give.
-    Yields a dict with ``max_abs_dz`` (m) filled in while running.
+    Yields a dict with ``max_abs_dz`` (m) and ``calls`` (oracle ticks) filled in.
     """
     if part not in ("residual", "plane"):
         raise ValueError("part: expected residual or plane, got %r" % (part,))
@@ -43,7 +43,8 @@ def oracle_footholds(plane: bool = True, max_dz: float = 0.04, rate: float = 0.3
     from hexapod.firmware_py import loop as floop
     from hexapod.sim_hal import hal as shal
 
-    box: Dict[str, Any] = {"sim": None, "state": None, "dz": np.zeros(6), "max_abs_dz": 0.0}
+    box: Dict[str, Any] = {"sim": None, "state": None, "dz": np.zeros(6), "max_abs_dz": 0.0,
+                           "calls": 0}
     real_step = gait.step
     sim_init = shal.SimHal.__init__
     hc_init = floop.HalController.__init__
@@ -62,6 +63,7 @@ def oracle_footholds(plane: bool = True, max_dz: float = 0.04, rate: float = 0.3
         sim, s = box["sim"], box["state"]
         if sim is None or s is None or s.gs is not gs:
             return feet, stance
+        box["calls"] += 1
         f0 = np.array(feet, float)
         f0[:, 2] = gp.neutral[:, 2]                 # the ground, not the swing lift
         posed = kinematics.body_pose_feet(f0, (s.shift_x, s.shift_y, -s.crouch),
