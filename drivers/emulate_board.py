@@ -211,11 +211,14 @@ class BoardEmulator:
                 continue
             if not data:
                 continue
-            with self._lock:
-                self.bytes_received += len(data)
-                frames = self._decoder.feed(data)
-            for fr in frames:
-                self._handle(fr)
+            self._consume(data)
+
+    def _consume(self, data: bytes) -> None:
+        with self._lock:
+            self.bytes_received += len(data)
+            frames = self._decoder.feed(data)
+        for fr in frames:
+            self._handle(fr)
 
     def _drain(self) -> None:
         """Decode and act on whatever is still in the pty (the reader thread has stopped)."""
@@ -232,11 +235,7 @@ class BoardEmulator:
                 return
             if not data:
                 return
-            with self._lock:
-                self.bytes_received += len(data)
-                frames = self._decoder.feed(data)
-            for fr in frames:
-                self._handle(fr)
+            self._consume(data)
 
     def _send(self, data: bytes) -> None:
         with self._lock:
