@@ -108,6 +108,13 @@ def aggregate(runs: List[Dict[str, Any]], roof_deg: Optional[float] = None) -> D
         "margin_mean_mm": _r(_mean(_field(runs, "margin_mm", "mean"))),
         "margin_min_mm": _r(_mean(mins)),
         "margin_worst_mm": _r(min(mins)) if mins else None,
+        # the feet really on the surface (sim_runs: margin_contact_mm, no_support_ticks)
+        "contact_margin_min_mm": _r(_mean(_field(runs, "margin_contact_mm", "min"))),
+        "contact_margin_worst_mm": _r(min(_field(runs, "margin_contact_mm", "min")))
+        if _field(runs, "margin_contact_mm", "min") else None,
+        "no_support_fraction": _r(sum(int(r.get("no_support_ticks") or 0) for r in runs)
+                                  / max(1, sum(int(r.get("margin_ticks") or 0) for r in runs)),
+                                  4),
         "roll_deg": _extremes(runs, "roll_deg"),
         "pitch_deg": _extremes(runs, "pitch_deg"),
         "vertical_accel_mps2": _extremes(runs, "vertical_accel_mps2", 3),
@@ -201,7 +208,8 @@ def _run_cases(cfg, experiment: str, cases: List[Dict[str, Any]], arms: Sequence
                     "case": case["name"], "arm": arm, "trial": k, "seed": s,
                     **{key: r.get(key) for key in (
                         "outcome", "reached_goal", "crossing_time_s", "distance_made_good_m",
-                        "walk_time_s", "margin_mm", "pitch_deg", "roll_deg",
+                        "walk_time_s", "margin_mm", "margin_contact_mm", "no_support_ticks",
+                        "margin_ticks", "pitch_deg", "roll_deg",
                         "vertical_accel_mps2", "body_height_mm", "faults", "final_state",
                         "wall_s", "real_time_factor", "oracle_max_dz_mm") if key in r}})
                 if progress is not None:

@@ -37,6 +37,7 @@ import numpy as np
 
 OUTCOMES = ("ok", "stuck", "faulted", "fell")
 ACCEL_WINDOW = 0.1   # s: vertical acceleration is the mean over this window (raw: one tick)
+SUPPORT_CLEARANCE = 0.005   # m: a stance foot further than this from the surface is no support
 
 
 def _accel(a: np.ndarray) -> Dict[str, float]:
@@ -87,7 +88,8 @@ def run_walk(cfg, terrain: Any = "flat", duration: float = 20.0, vx: float = 0.0
     log = TruthLog()
     log.record(sim, force=True)
     box: Dict[str, Any] = {"goal_t": None, "stop_t": None}
-    walk = {"t": [], "pos": [], "margin": [], "margin_est": [], "pitch": [], "roll": [],
+    walk = {"t": [], "pos": [], "margin": [], "margin_contact": [], "margin_est": [],
+            "pitch": [], "roll": [],
             "vz": [], "height": []}
     faults: List[str] = []
     states: Dict[str, int] = {}
@@ -133,8 +135,17 @@ def run_walk(cfg, terrain: Any = "flat", duration: float = 20.0, vx: float = 0.0
             walk["pitch"].append(math.degrees(ang[0]))
             walk["roll"].append(math.degrees(ang[1]))
             if st == ctl.WALKING:
+                feet_true, cog_true = sim.truth.foot_positions(), sim.truth.cog()
+                # the paper's S_m: the support polygon of the legs the gait has in
+                # stance (true positions and CoG)
                 walk["margin"].append(stability.stability_margin(
-                    sim.truth.foot_positions(), rec["stance"], np.eye(3), sim.truth.cog()))
+                    feet_true, rec["stance"], np.eye(3), cog_true))
+                # the physical one: the feet that are really on the surface, whatever
+                # the gait calls them (a "stance" foot hanging over a ridge supports
+                # nothing; a foot of the old tripod still down does)
+                contact = sim.truth.foot_clearance() < SUPPORT_CLEARANCE
+                walk["margin_contact"].append(stability.stability_margin(
+                    feet_true, contact, np.eye(3), cog_true))
                 walk["margin_est"].append(rec["margin"])
             if stop_at_goal and box["goal_t"] is None and pos[1] >= terrain.goal_y:
                 box["goal_t"] = now
@@ -190,6 +201,12 @@ def run_walk(cfg, terrain: Any = "flat", duration: float = 20.0, vx: float = 0.0
             "lateral_drift_m": round(float(d[0]), 4),
             "commanded_distance_m": round(commanded, 4),
             "margin_mm": _stats(walk["margin"], 1e3, 1),
+            "margin_contact_mm": _stats(walk["margin_contact"], 1e3, 1),
+            # ticks with fewer than three feet on the surface (no support polygon:
+            # not statically stable); left out of margin_contact_mm
+            "no_support_ticks": int(sum(1 for m in walk["margin_contact"]
+                                        if not math.isfinite(m))),
+            "margin_ticks": len(walk["margin_contact"]),
             "margin_est_mm": _stats(walk["margin_est"], 1e3, 1),
             "margin_positive_always": bool(walk["margin"]) and min(walk["margin"]) > 0,
             "pitch_deg": _stats(walk["pitch"], 1.0, 2),
