@@ -396,7 +396,15 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
     targets = None
     margin = float("inf")
     ik_ok = True
-    if mode == DISARMED:
+    # Bus down (the last write failed): hold everything -- targets, gait phase,
+    # ramps -- until it is back. The servos keep their last targets on their own;
+    # advancing the gait or a ramp meanwhile would make the first write after a
+    # reconnect jump. The supervisor still counts the failures ("bus": HOLD).
+    frozen = not sample.bus_ok and mode not in (DISARMED, CALIBRATING)
+    if frozen:
+        targets = s.q_cmd
+        margin, ik_ok = s.margin, s.ik_ok
+    elif mode == DISARMED:
         torque = False
         if sample.joints is not None:
             s.q_cmd = np.array(sample.joints, float)
@@ -500,7 +508,7 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
         "faults": dec.faults if len(s.sup.latched) == len(dec.latched)
         else tuple(sorted(set(dec.faults) | set(s.sup.latched))), "failed_leg": s.gp.failed_leg,
         "calibrated": att.calibrated, "converged": att.converged,
-        "heading_ref": s.heading_ref, "shift": (s.shift_x, s.shift_y),
+        "heading_ref": s.heading_ref, "shift": (s.shift_x, s.shift_y), "frozen": frozen,
     }
     return s, targets, record
 

@@ -360,3 +360,19 @@ def test_no_stand_up_without_joint_read_back(robot):
     d2.joints = None
     d2.tick(Command(mode="arm", t=d2.t))
     assert d2.until("ready")["state"] == "ready"
+
+
+def test_bus_down_freezes_the_targets_and_the_gait_so_the_reconnect_does_not_jump(robot):
+    d = Driver(robot)
+    d.tick(Command(mode="arm", t=d.t))
+    d.until("ready")
+    walk = Command(vy=0.08, t=d.t, ttl=100.0)
+    d.tick(walk, n=120)
+    normal_step = np.abs(np.diff(np.array(d.targets[-60:]), axis=0)).max()
+    held = d.targets[-1].copy()
+    d.tick(walk, n=50, bus_ok=False)                 # half a second without a bus
+    assert all(np.array_equal(q, held) for q in d.targets[-50:])
+    assert d.recs[-1]["frozen"] and "bus" in d.recs[-1]["faults"]
+    d.tick(walk, n=1)                                # the link is back
+    assert np.abs(d.targets[-1] - held).max() <= normal_step + 1e-9
+    assert d.recs[-1]["action"] == "hold"            # latched: the walk stops
