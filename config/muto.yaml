@@ -202,6 +202,7 @@ supervisor:
   bus_fault_ticks: 3      # consecutive servo-bus write failures: disarm (latched)
   battery_low_v: 6.6      # 2S pack: sit (latched) below this ...
   battery_ticks: 100      # ... for this many ticks in a row
+  battery_unknown_ticks: 1000   # no battery reading this long (10 s): stop walking (HOLD)
 
 # Hardware drivers (the simulator ignores this section).
 hardware:

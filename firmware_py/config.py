@@ -169,6 +169,7 @@ SCHEMA = Map({
         "bus_fault_ticks": (Int(lo=1, hi=100000), 3),
         "battery_low_v": (Num(lo=0, hi=100), 6.6),
         "battery_ticks": (Int(lo=1, hi=100000), 100),
+        "battery_unknown_ticks": (Int(lo=1, hi=10000000), 1000),
     }),
     "hardware": Map({
         "board": Map({
@@ -313,6 +314,7 @@ class SupervisorConfig:
     bus_fault_ticks: int = 3
     battery_low: float = 6.6          # V
     battery_ticks: int = 100
+    battery_unknown_ticks: int = 1000
 
 
 @dataclass(frozen=True)
@@ -543,7 +545,8 @@ def _build(d: Dict[str, Any], source: str) -> RobotConfig:
             margin_min=sv["margin_min_mm"] * mm, margin_ticks=sv["margin_ticks"],
             ik_fault_ticks=sv["ik_fault_ticks"], imu_fault_ticks=sv["imu_fault_ticks"],
             bus_fault_ticks=sv["bus_fault_ticks"], battery_low=sv["battery_low_v"],
-            battery_ticks=sv["battery_ticks"]),
+            battery_ticks=sv["battery_ticks"],
+            battery_unknown_ticks=sv["battery_unknown_ticks"]),
     )
 
 

@@ -266,6 +266,7 @@ class ControllerState:
                 s.latched = dict(v.latched)
                 s.imu_bad, s.bus_bad, s.margin_bad = v.imu_bad, v.bus_bad, v.margin_bad
                 s.ik_bad, s.battery_bad = v.ik_bad, v.battery_bad
+                s.battery_unknown = v.battery_unknown
                 v = s
             setattr(c, k, v)
         return c

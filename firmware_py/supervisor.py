@@ -24,6 +24,7 @@ Faults (name: trigger -> action, latched?)
     ik            IK unreachable / joint limit, N ticks     -> HOLD,   latched
     battery       voltage < battery_low for N ticks         -> SIT,    latched
     command_timeout  a moving command has expired           -> HOLD,   clears with a fresh command
+    battery_unknown  no voltage reading for N ticks         -> HOLD,   clears with a reading
     calibration   IMU not calibrated in time (controller)  -> DISARM, latched
     readback      no joint read-back before standing up     -> DISARM, latched
                   (controller, with loop.require_joint_readback)
@@ -43,6 +44,7 @@ ACTION_NAMES = ("none", "hold", "crouch", "sit", "disarm")
 FAULT_ACTION = {
     "imu": SIT, "bus": HOLD, "tilt": SIT, "tilt_high": CROUCH, "margin": HOLD,
     "ik": HOLD, "battery": SIT, "command_timeout": HOLD, "calibration": DISARM,
+    "battery_unknown": HOLD,
     "readback": DISARM,
     "legs": SIT,
 }
@@ -59,6 +61,7 @@ class SupervisorParams:
     bus_fault_ticks: int = 3
     battery_low: float = 6.6
     battery_ticks: int = 100
+    battery_unknown_ticks: int = 1000
 
     @classmethod
     def from_config(cls, cfg) -> "SupervisorParams":
@@ -66,7 +69,8 @@ class SupervisorParams:
         return cls(tilt_crouch=s.tilt_crouch, tilt_sit=s.tilt_sit, margin_min=s.margin_min,
                    margin_ticks=s.margin_ticks, ik_fault_ticks=s.ik_fault_ticks,
                    imu_fault_ticks=s.imu_fault_ticks, bus_fault_ticks=s.bus_fault_ticks,
-                   battery_low=s.battery_low, battery_ticks=s.battery_ticks)
+                   battery_low=s.battery_low, battery_ticks=s.battery_ticks,
+                   battery_unknown_ticks=int(getattr(s, "battery_unknown_ticks", 1000)))
 
 
 class Observation(NamedTuple):
@@ -102,11 +106,13 @@ class SupervisorState:
     """Counters and latched faults (mutable, updated in place)."""
 
     __slots__ = ("latched", "imu_bad", "bus_bad", "margin_bad", "ik_bad", "battery_bad",
+                 "battery_unknown",
                  "failed_leg")
 
     def __init__(self, failed_leg: int = -1):
         self.latched: Dict[str, str] = {}
         self.imu_bad = self.bus_bad = self.margin_bad = self.ik_bad = self.battery_bad = 0
+        self.battery_unknown = 0
         self.failed_leg = failed_leg
 
     def latch(self, name: str, reason: str) -> None:
@@ -155,9 +161,15 @@ def supervise(p: SupervisorParams, s: SupervisorState,
     else:
         s.margin_bad = s.ik_bad = 0
     if obs.voltage is not None:
+        s.battery_unknown = 0
         s.battery_bad = s.battery_bad + 1 if obs.voltage < p.battery_low else 0
         if s.battery_bad >= p.battery_ticks:
             s.latch("battery", "battery %.2f V < %.2f V" % (obs.voltage, p.battery_low))
+    else:
+        # no reading for a long time: the low-battery protection would be off
+        s.battery_unknown += 1
+        if s.battery_unknown >= p.battery_unknown_ticks:
+            transient.append("battery_unknown")
     if obs.command_expired:
         transient.append("command_timeout")
     if obs.failed_leg >= 0:

@@ -106,3 +106,15 @@ def test_resending_reset_cannot_keep_a_dead_imu_from_latching():
     assert latched_at == P.imu_fault_ticks - 1     # latched on time despite the resets
     s, d = sv.supervise(P, s, bad)
     assert "imu" in d.latched                      # and again at once after each reset
+
+
+def test_a_battery_that_is_never_read_stops_the_walk_until_a_reading_comes():
+    p = sv.SupervisorParams(battery_unknown_ticks=5)
+    s = sv.init_supervisor(p)
+    for _ in range(4):
+        s, d = sv.supervise(p, s, OK._replace(voltage=None))
+    assert d.action == sv.NONE
+    s, d = sv.supervise(p, s, OK._replace(voltage=None))
+    assert d.action == sv.HOLD and "battery_unknown" in d.faults and not d.latched
+    s, d = sv.supervise(p, s, OK)
+    assert d.action == sv.NONE
