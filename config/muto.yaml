@@ -199,7 +199,7 @@ supervisor:
   margin_ticks: 5         # ... for this many ticks in a row: hold (latched)
   ik_fault_ticks: 5       # IK unreachable / at a joint limit this many ticks: hold (latched)
   imu_fault_ticks: 5      # consecutive IMU read failures: sit (latched)
-  bus_fault_ticks: 3      # consecutive servo-bus write failures: disarm (latched)
+  bus_fault_ticks: 3      # consecutive servo-bus write failures: hold, targets frozen (latched)
   battery_low_v: 6.6      # 2S pack: sit (latched) below this ...
   battery_ticks: 100      # ... for this many ticks in a row
   battery_unknown_ticks: 1000   # no battery reading this long (10 s): stop walking (HOLD)

@@ -114,10 +114,13 @@ class BoardEmulator:
 
     def stop(self) -> None:
         self._stop.set()
+        alive = False
         if self._thread is not None:
             self._thread.join(2.0)
+            alive = self._thread.is_alive()
             self._thread = None
-        self._drain()          # frames written just before stop (e.g. the close's stop frame)
+        if not alive:
+            self._drain()      # frames written just before stop (e.g. the close's stop frame)
         self._close_fds()
         if self.link:
             try:

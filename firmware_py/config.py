@@ -105,7 +105,7 @@ SCHEMA = Map({
         "calibration_timeout_s": (Num(gt=0, hi=600), 10.0),
         "command_ttl_s": (Num(gt=0, hi=60), 0.5),
         "command_ttl_max_s": (Num(gt=0, hi=60), 1.0),
-        "require_joint_readback": (Bool(), False),
+        "require_joint_readback": (Bool(), True),
         "compensation_overflow": (Str(("clip", "shift")), "shift"),
     }),
     "gait": Map({
@@ -298,7 +298,7 @@ class LoopConfig:
     calibration_timeout: float = 10.0  # s
     command_ttl: float = 0.5          # s, default lifetime of a command
     command_ttl_max: float = 1.0      # s, no command lives longer, whatever its own ttl
-    require_joint_readback: bool = False  # refuse to stand up without reading the joints
+    require_joint_readback: bool = True   # refuse to stand up without reading the joints
     compensation_overflow: str = "shift"  # shift | clip (see controller.py)
 
 
@@ -442,6 +442,11 @@ def _cross_checks(d: Dict[str, Any], errors: List[str]) -> None:
     if not np.allclose(m @ m.T, np.eye(3), atol=1e-6) or np.linalg.det(m) < 0:
         errors.append("imu.chip_to_body: expected a proper rotation matrix (orthonormal rows, "
                       "determinant +1)")
+    lp = d.get("loop") or {}
+    if lp.get("command_ttl_s") is not None and lp.get("command_ttl_max_s") is not None \
+            and lp["command_ttl_s"] > lp["command_ttl_max_s"]:
+        errors.append("loop.command_ttl_s: %g s is longer than loop.command_ttl_max_s (%g s)"
+                      % (lp["command_ttl_s"], lp["command_ttl_max_s"]))
     g = d["gait"]
     if g["type"] == "tripod" and g["duty_factor"] < 0.5:
         errors.append("gait.duty_factor: a tripod gait needs duty_factor >= 0.5 (three feet "

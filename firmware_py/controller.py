@@ -143,8 +143,8 @@ class ControllerParams:
         self.stand_speed = cfg.loop.stand_joint_speed
         self.cal_timeout = cfg.loop.calibration_timeout
         self.ttl = cfg.loop.command_ttl
-        self.require_readback = bool(getattr(cfg.loop, "require_joint_readback", False))
-        self.ttl_max = max(float(getattr(cfg.loop, "command_ttl_max", self.ttl)), self.ttl)
+        self.require_readback = bool(getattr(cfg.loop, "require_joint_readback", True))
+        self.ttl_max = float(getattr(cfg.loop, "command_ttl_max", self.ttl))
         self.crouch_drop = cfg.loop.crouch_drop
         self.heading_gain = float(getattr(cfg.gait, "heading_hold_gain", 0.0))
         self.overflow = getattr(cfg.loop, "compensation_overflow", "clip")
@@ -336,9 +336,9 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
     # A sample returned twice (the IMU is slower than the loop, or held) is not
     # integrated twice; a sample time that jumps (re-initialised chip, lost
     # samples) is integrated over the loop dt at most. No new sample for
-    # IMU_STALE_S counts as an IMU failure for the supervisor. The IMU interval
-    # is integrated up to IMU_STALE_S (a slow IMU, e.g. the board's fallback,
-    # is under-integrated beyond that).
+    # IMU_STALE_S counts as an IMU failure for the supervisor (so an IMU slower
+    # than 1 / IMU_STALE_S = 10 Hz cannot be used); the IMU interval is
+    # integrated up to IMU_STALE_S.
     imu = sample.imu
     if imu is not None:
         t_imu = float(imu.t)

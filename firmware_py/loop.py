@@ -130,9 +130,10 @@ class HalController:
 
     ``tick(now, dt)`` does one full tick (any scheduler may call it: ``RateLoop``
     here, or a simulator's own loop; ``dt=None`` measures it from the previous
-    call). With ``auto_arm`` (simulation, tests) it arms itself and ignores the
-    command source until the controller is ``ready``; without it (the robot
-    service) the source is asked from the first tick, so the operator arms.
+    call). With ``auto_arm`` (simulation, tests) it arms itself and, until the
+    controller is ``ready``, passes on only the source's mode requests (a
+    disarm or sit is always heard); without it (the robot service) the source
+    is asked from the first tick, so the operator arms.
     ``command_source(t_since_ready)`` (0 before ready) is asked every tick; each
     new command object it returns is stamped with the current clock time (a
     source says only what it wants now). Returning the *same* object again
@@ -195,14 +196,14 @@ class HalController:
             except HalError:
                 joints = None
         sample = ctl.Sample(t=now, imu=imu, bus_ok=self._bus_ok, joints=joints, voltage=volts)
-        if self.t_ready is None and self._auto_arm:
-            cmd = None
-            if not self._armed:
-                cmd = Command(mode="arm", t=now)
-                self._armed = True
+        if self.t_ready is None and self._auto_arm and not self._armed:
+            cmd = Command(mode="arm", t=now)
+            self._armed = True
         else:
             # an operator-armed robot (auto_arm=False) listens from the start
             src = self.command_source(0.0 if self.t_ready is None else now - self.t_ready)
+            if src is not None and self.t_ready is None and self._auto_arm and src.mode is None:
+                src = None     # auto-arming: only mode requests (disarm, sit) before ready
             # Stamp a command once, when the source hands over a new object: a
             # source that keeps returning the same object is not a live source, so
             # its twist must expire (ttl from the first stamp) and its mode request

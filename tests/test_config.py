@@ -125,3 +125,12 @@ def test_calibration_path_is_relative_to_config_file(tmp_path):
     cfg = load_robot_config(str(path))
     assert cfg.calibration_path == str(tmp_path / "muto.calibration.yaml")
     assert np.allclose(cfg.standing_pose, np.radians(BASE["standing_pose_deg"]))
+
+
+def test_command_ttl_longer_than_its_cap_is_an_error():
+    def long_ttl(d):
+        d["loop"]["command_ttl_s"] = 2.0
+        d["loop"]["command_ttl_max_s"] = 1.0
+    err = problems(long_ttl)
+    assert any(p.startswith("loop.command_ttl_s: 2 s is longer than loop.command_ttl_max_s")
+               for p in err.problems)

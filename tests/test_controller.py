@@ -271,23 +271,25 @@ def test_re_arming_after_an_emergency_disarm_starts_clean(robot):
     assert np.abs(np.diff(q, axis=0)).max() < math.radians(1.0)   # no jump into ready
 
 
-def test_a_held_imu_sample_is_integrated_once(robot):
-    """An IMU slower than the loop returns the same sample twice: the gyro must not
-    be integrated twice (yaw would run at double rate)."""
+def test_the_attitude_integrates_the_imu_time_stamps_not_the_loop_dt(robot):
+    """The filter integrates each new sample over the IMU's own interval. A held
+    sample (an IMU slower than the loop) is integrated once, and a loop dt that
+    does not match the IMU's clock (here twice too long) does not scale the yaw."""
     from hexapod.firmware_py import attitude
     spin = np.array([0.0, 0.0, 0.5])                      # rad/s about +z
     yaws = {}
-    for hold in (1, 2):
+    for hold, loop_dt in ((1, robot.dt), (2, robot.dt), (1, 2 * robot.dt)):
         s = ctl.init_controller(robot)
-        dt, t = robot.dt, 0.0
+        t = 0.0
         for k in range(100):
-            t += dt
-            t_imu = dt * (1 + (k // hold) * hold)             # a new sample every `hold` ticks
+            t += robot.dt
+            t_imu = robot.dt * (1 + (k // hold) * hold)       # a new sample every `hold` ticks
             smp = ImuSample(t=t_imu, accel=np.array([0.0, 0.0, G]), gyro=spin)
-            s, _, _ = ctl.step(s, ctl.Sample(t=t, imu=smp, voltage=8.0), None, dt)
-        yaws[hold] = attitude.yaw(s.att)
-    assert yaws[1] == pytest.approx(0.5 * 0.99, rel=0.02)   # 99 intervals of 10 ms
-    assert yaws[2] == pytest.approx(yaws[1], rel=0.03)
+            s, _, _ = ctl.step(s, ctl.Sample(t=t, imu=smp, voltage=8.0), None, loop_dt)
+        yaws[(hold, loop_dt)] = attitude.yaw(s.att)
+    expected = 0.5 * 0.99                                     # 99 IMU intervals of 10 ms
+    for key, yaw in yaws.items():
+        assert yaw == pytest.approx(expected, rel=0.03), key
 
 
 def test_a_frozen_imu_is_an_imu_fault(robot):

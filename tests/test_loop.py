@@ -140,3 +140,23 @@ def test_a_source_holding_one_command_object_does_not_keep_it_alive(robot):
     assert states[-1] == "ready"          # stopped by itself: the held twist expired
     first_walk = states.index("walking")
     assert states[first_walk:].count("walking") < int(3.0 / robot.dt)
+
+
+def test_auto_arming_still_hears_a_disarm_before_ready(robot):
+    """Simulation-style auto-arm must not make the loop deaf while calibrating: an
+    operator's disarm (or a shutdown's sit) before the robot is ready is acted on."""
+    from hexapod.firmware_py import loop as floop
+    from hexapod.firmware_py.commands import Command
+    from hexapod.hal.fake import fake_hal
+    hal = fake_hal(limits=robot.limits_per_joint)
+    estop = Command(mode="disarm")
+
+    def source(t):
+        return estop if hal.clock.now() > 0.5 else Command(vy=0.1)
+    hc = floop.HalController(hal, robot, source, auto_arm=True)
+    states = []
+    floop.RateLoop(hal.clock, robot.dt).run(
+        lambda now, dt: (states.append(hc.tick(now, dt)["state"]), True)[1],
+        max_ticks=int(5.0 / robot.dt))
+    assert states[10] == "calibrating"
+    assert states[-1] == "disarmed" and "ready" not in states

@@ -13,8 +13,9 @@ commands are JSON datagrams on UDP (``tools/command_server.py``)::
 
 Shutdown (SIGINT / SIGTERM, e.g. ``systemctl stop``): the controller is asked
 to sit, the loop runs until it is disarmed (at most ``--sit-timeout`` s), then
-the HAL is closed (the board driver sends its stop frame). A second signal
-stops at once. An exception inside the loop cannot sit the robot down (the
+the HAL is closed (the board driver sends its stop frame only if the servos
+are still powered). An operator's disarm is still heard while it sits. A
+second signal stops at once. An exception inside the loop cannot sit the robot down (the
 controller is what failed): the HAL is closed at once (stop frame, port
 released) and the exception re-raised, so systemd logs it and restarts the
 service, which waits, disarmed, for the operator. Telemetry (every tick, JSON
@@ -55,7 +56,7 @@ def register(sub: "argparse._SubParsersAction") -> None:
                    help="arm at start (calibrate, stand up) without an operator command")
     p.add_argument("--duration", type=float, default=None,
                    help="stop after this many seconds (default: run until stopped)")
-    p.add_argument("--sit-timeout", type=float, default=15.0,
+    p.add_argument("--sit-timeout", type=float, default=12.0,
                    help="s allowed to sit down on shutdown before the HAL is closed")
     p.add_argument("--controller", choices=("fuzzy", "baseline", "off"), default=None)
     p.add_argument("--swing", choices=("bezier", "semicircle"), default=None)
@@ -123,7 +124,8 @@ def run(args: argparse.Namespace) -> int:
         name = time.strftime("run-%Y%m%d-%H%M%S.jsonl")
         writer = TelemetryWriter(os.path.join(args.log_dir, name), header={
             "config": cfg.source, "source": "emulator" if args.emulator else "hardware",
-            "controller": args.controller or cfg.posture.controller})
+            "controller": args.controller or cfg.posture.controller,
+            "swing": args.swing or cfg.gait.swing, "gait": cfg.gait.type})
     stop = _Stop()
     old = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     box = {"sit_sent": None, "last_state": None}
@@ -132,12 +134,14 @@ def run(args: argparse.Namespace) -> int:
         ", telemetry %s" % writer.path if writer else ""), flush=True)
 
     def source(t_since_ready: float) -> Optional[Command]:
+        cmd = rx.poll()
         if stop.requested:
             if box["sit_sent"] is None:
                 box["sit_sent"] = hal.clock.now()
                 return Command(mode="sit")
-            return None
-        return rx.poll()
+            # shutting down: an operator's disarm (e-stop) is still heard, twists are not
+            return cmd if cmd is not None and cmd.mode == "disarm" else None
+        return cmd
 
     def on_tick(rec, state) -> None:
         if writer is not None:
@@ -169,8 +173,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         stats = rl.run(tick)
     except BaseException:
-        # A bug in the loop: the robot must not be left holding a pose with no
-        # controller. Closing the bus sends stop (feet down) and releases the port.
+        # A bug in the loop: the controller cannot sit the robot down any more.
+        # Closing the bus releases the port (and sends stop if torque is on).
         print("hexapod run: loop failed, stopping the robot", file=sys.stderr)
         raise
     finally:

@@ -24,7 +24,7 @@ DRIVERS = ("controller", "stand", "tripod")
 def make_driver(args: argparse.Namespace, cfg, sim):
     """The per-tick driver (swap here for the real controller).
 
-    stand  -- hold the standing pose (default)
+    stand  -- hold the standing pose
     tripod -- the open-loop tripod joint trajectory of ``hexapod bench sim``
     """
     name = getattr(args, "driver", "stand")

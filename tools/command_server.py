@@ -6,12 +6,15 @@ A datagram is one JSON object, e.g. ``{"vy": 0.08}`` (walk forward at 8 cm/s),
 (m/s), ``yaw_rate`` (rad/s), ``mode``, ``ttl`` (s), ``leg``.
 
 Safety: a walk command never outlives its source. Each datagram becomes a
-``Command`` stamped with the HAL clock time it was *received*; the controller
-drops its twist once ``ttl`` (default ``cfg.loop.command_ttl``) has passed, so
-a joystick must keep sending (10-50 Hz). ``CommandReceiver.poll`` never blocks
-the control loop: it drains what the socket holds and returns the newest
-command, or None. Malformed datagrams are counted and answered with an error
-reply to the sender, never acted on.
+``Command`` (the control loop stamps it with the clock time of the tick that
+takes it); the controller drops its twist once ``ttl`` (default
+``cfg.loop.command_ttl_s``, never more than ``command_ttl_max_s``) has passed,
+so a joystick must keep sending (10-50 Hz). ``CommandReceiver.poll`` never
+blocks the control loop: it drains what the socket holds; mode requests win
+(the most severe of a batch -- disarm > sit > fail_leg > reset > arm -- is
+returned first, lesser ones of the same batch are dropped, the newest twist
+follows on the next poll), otherwise the newest twist is returned. Malformed
+datagrams are counted and answered with an error reply, never acted on.
 
 By default the socket binds to 127.0.0.1 only; bind to another address only on
 a trusted network (there is no authentication).

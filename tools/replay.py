@@ -72,23 +72,31 @@ def _command(d: Optional[Dict[str, Any]]):
 
 
 def replay(cfg, records: List[Dict[str, Any]], controller: Optional[str] = None,
-           swing: Optional[str] = None) -> Dict[str, Any]:
+           swing: Optional[str] = None, gait_kind: Optional[str] = None) -> Dict[str, Any]:
     """Feed recorded inputs to a fresh controller; compare with the recorded outputs."""
     from hexapod.firmware_py import controller as ctl
     usable = [r for r in records if "input" in r and "targets" in r]
     if not usable:
         raise ValueError("the log has no replayable ticks (no 'input'/'targets'; it was "
                          "written by an older version or without inputs)")
-    s = ctl.init_controller(cfg, controller, swing)
+    s = ctl.init_controller(cfg, controller, swing, gait_kind)
     worst = 0.0
     worst_tick = -1
     first_diff = None
     state_diff = 0
     comp = []
     margins = []
+    prev_cmd, prev_dict = None, None
     for k, rec in enumerate(usable):
         d = rec["input"]
-        s, targets, out = ctl.step(s, _sample(d), _command(d["cmd"]), d["dt"])
+        # the loop hands the controller the same Command object until the source
+        # gives a new one (a mode request acts once per object): do the same
+        if d["cmd"] is not None and d["cmd"] == prev_dict:
+            cmd = prev_cmd
+        else:
+            cmd = _command(d["cmd"])
+        prev_cmd, prev_dict = cmd, d["cmd"]
+        s, targets, out = ctl.step(s, _sample(d), cmd, d["dt"])
         diff = float(np.abs(np.asarray(targets) - np.asarray(rec["targets"], float)).max())
         if diff > worst:
             worst, worst_tick = diff, k
@@ -147,8 +155,9 @@ def run(args) -> int:
     cfg = load_robot_config(path)
     controller = args.controller or header.get("controller")
     swing = args.swing or header.get("swing")
+    gait_kind = header.get("gait")
     try:
-        rep = replay(cfg, records, controller, swing)
+        rep = replay(cfg, records, controller, swing, gait_kind)
     except ValueError as exc:
         raise CommandError("%s: %s" % (args.log, exc))
     rep.update(log=args.log, controller=controller, swing=swing, config=cfg.source)

@@ -83,6 +83,7 @@ def run_walk(cfg, terrain: Any = "flat", duration: float = 20.0, vx: float = 0.0
         writer = TelemetryWriter(telemetry, header={
             "config": cfg.source, "terrain": terrain.name, "seed": seed, "realism": realism,
             "controller": controller or cfg.posture.controller, "swing": swing or cfg.gait.swing,
+            "gait": gait_kind or cfg.gait.type,
             "command": {"vx": vx, "vy": vy, "yaw_rate": yaw_rate}, "source": "sim"})
     vid = sim.video_writer(video, fps=fps, width=640, height=480) if video else None
     log = TruthLog()
