@@ -3,8 +3,9 @@ r"""Posture control on slopes: CoG error -> body compensation angles (paper eq. 
 Geometry (why the pivot is on the ground)
 -----------------------------------------
 Standing on a slope with the body parallel to the roof, the CoG (height H
-above the feet, ~94 mm) projects along gravity downhill of the footprint
-centre: H sin(slope) = 15 / 30 / 42 mm horizontally on 2/12, 4/12, 6/12
+above the feet; ~94 mm at the vendor pose, ~110 mm at the configured roof
+stance) projects along gravity downhill of the footprint centre: with
+H = 94 mm, H sin(slope) = 15 / 30 / 42 mm horizontally on 2/12, 4/12, 6/12
 (H tan(slope) = 16 / 31 / 47 mm measured along the roof). Rotating the body about
 its own centre levels it but does not move the CoG relative to the feet.
 Rotating it about a point on the ground under the body (``pivot: ground``: the
