@@ -18,7 +18,11 @@ class SimParams:
     # time; standing creep and walking distance unchanged within 0.5 %.
     timestep: float = 0.0025
     integrator: str = "implicitfast"
-    solver: str = "Newton"
+    # solver: PGS. Measured (hexapod bench sim, this 2-core machine): closed loop with
+    # the controller 33-35x real time vs 26-28x with Newton (the >= 25x target with
+    # headroom); standing 41-43x vs 74-75x; standing creep on 6/12 unchanged
+    # (0.53 mm), walking distance and margins on 6/12 unchanged (1.004 m, 64 mm).
+    solver: str = "PGS"
     cone: str = "elliptic"
     # impratio: measured body creep standing 20 s on 6/12: 10 -> 1.3 mm, 30 -> 0.45 mm,
     # 50 -> 0.27 mm, 100 -> unstable (robot slides). 30 keeps a wide stability margin.
