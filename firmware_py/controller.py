@@ -573,19 +573,13 @@ def _pose(s: ControllerState, feet: np.ndarray, stance: np.ndarray, R: np.ndarra
     rx0, ry0 = s.comp_rx, s.comp_ry          # tilt applied last tick
     shift_mode = p.overflow == "shift"
     if posture_on:
-        nominal = s.gp.neutral
+        # the footprint of the legs that can support (a parked, failed foot is no
+        # support: counting it would pull the CoG back toward the failed corner)
+        nominal = s.gp.support_neutral
         if s.shift_x != 0.0 or s.shift_y != 0.0:
             nominal = nominal.copy()
             nominal[:, 0] -= s.shift_x
             nominal[:, 1] -= s.shift_y
-        if s.gp.kind == "five_leg":
-            # The ideal CoG is the centre of the five working footholds: the parked
-            # foot is no support, and counting it would pull the CoG back toward
-            # the failed corner (undoing the five-leg body shift). Its row is set to
-            # the mean of the others so the six-foot centroid equals the five-foot one.
-            nominal = nominal.copy()
-            work = [i for i in range(6) if i != s.gp.failed_leg]
-            nominal[s.gp.failed_leg] = nominal[work].mean(axis=0)
         e_x, e_y = posture.cog_error(p.pp, feet, stance, R, nominal, rx0, ry0, s.pivot)
         s.post, drx, dry, _ = posture.posture_update(p.pp, s.post, e_x, e_y, dt)
     else:
@@ -609,21 +603,9 @@ def _pose(s: ControllerState, feet: np.ndarray, stance: np.ndarray, R: np.ndarra
     elif crx != drx or cry != dry:
         s.post = s.post._replace(comp_rx=crx, comp_ry=cry)      # no wind-up
     trans = (s.shift_x, s.shift_y, -s.crouch)
-    # A parked (failed) foot hangs from the body, not from the ground: the body
-    # pose must not move it (it would be driven into its joint limits).
-    # During the five-leg transition's lift the foot blends from one to the other.
-    parked = s.gp.failed_leg if s.gp.kind == "five_leg" else -1
-    w = (s.park_blend if s.mode == FIVE_LEG_TRANSITION else 1.0) if parked >= 0 else 0.0
-
-    def posed(t, rx, ry):
-        out = kinematics.body_pose_feet(feet, t, rx=rx, ry=ry, pivot=s.pivot)
-        if w > 0.0:
-            out[parked] = (1.0 - w) * out[parked] + w * feet[parked]
-        return out
-
     if s.comp_rx != 0.0 or s.comp_ry != 0.0 or s.crouch != 0.0 or s.shift_x != 0.0 \
             or s.shift_y != 0.0:
-        feet_cmd = posed(trans, s.comp_rx, s.comp_ry)
+        feet_cmd = _posed(s, feet, trans, s.comp_rx, s.comp_ry)
     else:
         feet_cmd = feet
     ik = kinematics.legs_ik(p.cfg, feet_cmd)
@@ -638,7 +620,7 @@ def _pose(s: ControllerState, feet: np.ndarray, stance: np.ndarray, R: np.ndarra
         best = None
         for _ in range(BACKOFF_ITERATIONS):
             k = 0.5 * (lo + hi)
-            fk = posed((k * sx, k * sy, trans[2]), k * crx, k * cry)
+            fk = _posed(s, feet, (k * sx, k * sy, trans[2]), k * crx, k * cry)
             ik_k = kinematics.legs_ik(p.cfg, fk)
             ok_k = ik_k.reachable & ik_k.in_limits
             if ok_k[stance].all():
@@ -646,7 +628,7 @@ def _pose(s: ControllerState, feet: np.ndarray, stance: np.ndarray, R: np.ndarra
             else:
                 hi = k
         if best is None:
-            fk = posed((0.0, 0.0, trans[2]), 0.0, 0.0)
+            fk = _posed(s, feet, (0.0, 0.0, trans[2]), 0.0, 0.0)
             ik_k = kinematics.legs_ik(p.cfg, fk)
             best = (fk, ik_k, ik_k.reachable & ik_k.in_limits)
         feet_cmd, ik, ok = best
@@ -658,6 +640,22 @@ def _pose(s: ControllerState, feet: np.ndarray, stance: np.ndarray, R: np.ndarra
     ik_ok = bool(ok[stance].all())
     margin = stability.stability_margin(feet_cmd, stance, R, p.cog)
     return ik.angles, ik_ok, margin
+
+
+def _posed(s: ControllerState, feet: np.ndarray, trans, rx: float, ry: float) -> np.ndarray:
+    """The feet in the body frame after the body pose (``kinematics.body_pose_feet``).
+
+    A parked (failed) foot hangs from the body, not from the ground: the body pose
+    must not move it (it would be driven into its joint limits). During the
+    five-leg transition's lift it blends from ground-fixed to body-fixed.
+    """
+    out = kinematics.body_pose_feet(feet, trans, rx=rx, ry=ry, pivot=s.pivot)
+    if s.gp.kind == "five_leg":
+        leg = s.gp.failed_leg
+        w = s.park_blend if s.mode == FIVE_LEG_TRANSITION else 1.0
+        if w > 0.0:
+            out[leg] = (1.0 - w) * out[leg] + w * feet[leg]
+    return out
 
 
 def _begin_five_leg(s: ControllerState, leg: int) -> None:

@@ -131,6 +131,17 @@ class GaitParams:
         return cached
 
     @property
+    def support_neutral(self) -> np.ndarray:
+        """(N, 3) neutral footholds of the legs that can carry the body: all six, or
+        the five working ones when a leg is failed (its parked foot is no support)."""
+        cached = self.__dict__.get("_support_neutral")
+        if cached is None:
+            cached = self.neutral if self.failed_leg < 0 else np.delete(
+                self.neutral, self.failed_leg, axis=0)
+            object.__setattr__(self, "_support_neutral", cached)
+        return cached
+
+    @property
     def swing_fraction(self) -> float:
         return 1.0 - self.duty
 

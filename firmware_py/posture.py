@@ -159,7 +159,8 @@ def cog_error(params: PostureParams, feet_body, stance, rotation, nominal_feet_b
     """(e_x, e_y), m: ideal minus actual CoG projection, gravity-aligned yaw-following frame.
 
     feet_body -- (6, 3) current feet in {c}; stance -- (6,) bool;
-    rotation -- (3, 3) body->world; nominal_feet_body -- (6, 3) standing footprint.
+    rotation -- (3, 3) body->world; nominal_feet_body -- (N, 3) standing footprint
+    of the legs that can support (all six, or five with a failed leg).
     comp_rx, comp_ry, pivot -- the compensation currently applied; only needed
     when the pivot is not the footprint centroid (see the module docstring).
     """
