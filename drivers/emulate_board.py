@@ -42,6 +42,16 @@ from typing import Deque, Dict, Optional
 from . import muto_protocol as P
 
 
+def _close_quietly(*fds: int) -> None:
+    """Close the open ones of ``fds`` (-1 = not open), ignoring errors."""
+    for fd in fds:
+        if fd >= 0:
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+
 class BoardEmulator:
     def __init__(self, link: Optional[str] = None, battery_percent: int = 90,
                  version: bytes = b"\x01\x02", seed: int = 0, angle_limit: int = 90,
@@ -127,12 +137,7 @@ class BoardEmulator:
                 os.unlink(self.link)
             except OSError:
                 pass
-        for fd in (self._wake_r, self._wake_w):
-            if fd >= 0:
-                try:
-                    os.close(fd)
-                except OSError:
-                    pass
+        _close_quietly(self._wake_r, self._wake_w)
         self._wake_r = self._wake_w = -1
 
     close = stop
@@ -145,12 +150,7 @@ class BoardEmulator:
 
     def _close_fds(self) -> None:
         with self._lock:
-            for fd in (self._master, self._slave):
-                if fd >= 0:
-                    try:
-                        os.close(fd)
-                    except OSError:
-                        pass
+            _close_quietly(self._master, self._slave)
             self._master = self._slave = -1
 
     def unplug(self) -> None:
