@@ -29,6 +29,20 @@ class CommandError(Exception):
     """A user-facing failure: printed as one clear message, exit status 2."""
 
 
+def require_sim(what: str) -> None:
+    """Make sure the 'sim' extra (mujoco) is importable, offscreen rendering set up.
+
+    MUJOCO_GL must be chosen before mujoco is first imported; EGL renders
+    without a display.
+    """
+    import os
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    try:
+        import mujoco  # noqa: F401
+    except ImportError as exc:
+        raise CommandError("%s needs the 'sim' extra (pip install .[sim]): %s" % (what, exc))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hexapod",

@@ -97,13 +97,11 @@ def run_sim(args: argparse.Namespace) -> int:
     import os
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from hexapod.firmware_py.config import load_robot_config
-    from hexapod.tools.cli import CommandError
+    from hexapod.tools.cli import CommandError, require_sim
+    require_sim("bench sim")
+    import mujoco
+    from hexapod.sim_hal import SimParams
     from hexapod.tools.sim_runs import StandDriver, TripodOpenLoop
-    try:
-        import mujoco
-        from hexapod.sim_hal import SimParams
-    except ImportError as exc:
-        raise CommandError("bench sim needs the 'sim' extra (pip install .[sim]): %s" % exc)
     if not args.duration > 0:
         raise CommandError("--duration must be > 0 s, got %g" % args.duration)
     cfg = load_robot_config(args.config)

@@ -69,14 +69,10 @@ def register(sub: "argparse._SubParsersAction") -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    os.environ.setdefault("MUJOCO_GL", "egl")
     from hexapod.firmware_py.config import load_robot_config
-    from hexapod.tools.cli import CommandError
-    try:
-        import mujoco  # noqa: F401
-        from hexapod.tools import experiments as ex
-    except ImportError as exc:
-        raise CommandError("the experiments need the 'sim' extra (pip install .[sim]): %s" % exc)
+    from hexapod.tools.cli import CommandError, require_sim
+    require_sim("the experiments")
+    from hexapod.tools import experiments as ex
     if args.out:
         folder = os.path.dirname(os.path.abspath(args.out))
         if not os.path.isdir(folder):

@@ -128,16 +128,11 @@ def register(sub: "argparse._SubParsersAction") -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import os
-    os.environ.setdefault("MUJOCO_GL", "egl")
     from hexapod.firmware_py.config import load_robot_config
-    from hexapod.tools.cli import CommandError
-    try:
-        from hexapod.sim_hal import SimHal, make_terrain
-        from hexapod.sim_hal.metrics import TruthLog, summarize
-        import mujoco  # noqa: F401
-    except ImportError as exc:
-        raise CommandError("the simulator needs the 'sim' extra (pip install .[sim]): %s" % exc)
+    from hexapod.tools.cli import CommandError, require_sim
+    require_sim("the simulator")
+    from hexapod.sim_hal import SimHal, make_terrain
+    from hexapod.sim_hal.metrics import TruthLog, summarize
     if not args.duration > 0:
         raise CommandError("--duration must be > 0 s, got %g" % args.duration)
     cfg = load_robot_config(args.config)
