@@ -24,28 +24,29 @@ import numpy as np
 
 
 def tick_inputs(hc) -> Dict[str, Any]:
-    """The inputs of the last ``HalController`` tick as a JSON-ready dict."""
+    """The inputs of the last ``HalController`` tick as a dict for the telemetry log.
+
+    Arrays stay numpy arrays (the samples are immutable once read): the log
+    writer turns them into JSON on its own thread, not in the control tick.
+    """
     smp, cmd = hc.last_sample, hc.last_command
     imu = smp.imu
-    out = {
+    return {
         "t": smp.t, "dt": hc.last_dt, "bus_ok": smp.bus_ok, "voltage": smp.voltage,
-        "joints": None if smp.joints is None else np.asarray(smp.joints).tolist(),
-        "imu": None if imu is None else {
-            "t": imu.t, "accel": np.asarray(imu.accel).tolist(),
-            "gyro": np.asarray(imu.gyro).tolist(),
-            "mag": None if imu.mag is None else np.asarray(imu.mag).tolist()},
+        "joints": smp.joints,
+        "imu": None if imu is None else {"t": imu.t, "accel": imu.accel, "gyro": imu.gyro,
+                                         "mag": imu.mag},
         "cmd": None if cmd is None else {
             "vx": cmd.vx, "vy": cmd.vy, "yaw_rate": cmd.yaw_rate, "mode": cmd.mode, "t": cmd.t,
             "ttl": cmd.ttl, "leg": cmd.leg},
     }
-    return out
 
 
 def replay_record(rec: Dict[str, Any], hc) -> Dict[str, Any]:
     """A controller record extended with its inputs and targets (for the log)."""
     out = dict(rec)
     out["input"] = tick_inputs(hc)
-    out["targets"] = np.asarray(hc.last_targets).tolist()
+    out["targets"] = np.array(hc.last_targets, float)     # a copy: the record is queued
     return out
 
 
