@@ -436,8 +436,10 @@ def test_torque_off_reaches_every_servo_even_if_the_all_id_is_wrong(emu, cfg):
     e-stop, because torque-off is also sent to every servo by id."""
     board = MutoBoard(cfg, port=emu.device)
     bus = MutoServoBus(cfg, board)
-    bus.set_torque(True)
     n = emu.frames_received
+    bus.set_torque(True)
+    assert emu.wait_frames(n + 1)                  # torque-on processed before the hook
+    n += 1
     orig = emu._write
 
     def ignore_all_id(fr):                         # this board does not know 0xFE
