@@ -114,6 +114,12 @@ loop:
   command_ttl_max_s: 1.0      # ... and none lives longer than this, whatever ttl it asks for
   require_joint_readback: true  # stand up only from joint angles read back from the servos
                               # (never from a guessed pose: a robot left standing would drop)
+  readback_interval_s: 0.25   # joint read-back period while disarmed/calibrating: one read of
+                              # 18 servos takes ~26 ms on the Muto bus (> a 10 ms tick), so
+                              # each read costs one skipped tick; never read while on the feet
+  readback_max_age_s: 1.0     # the read-back that starts the stand-up ramp is at most this old
+  imu_stale_s: 0.1            # no new IMU sample for this long = an IMU failure (supervisor);
+                              # the IMU must sample faster than 1 / imu_stale_s
   compensation_overflow: shift  # walking, the joints leave little room to tilt the body:
                                 # shift = do the rest of the posture correction as a body
                                 # shift with the same CoG effect | clip = drop it

@@ -219,7 +219,7 @@ class I2cImu(Imu):
             self._t_fresh = self._clock()
         # An unchanged raw sample keeps the time stamp of when it first came:
         # the controller then sees a held sample (not integrated twice) and
-        # counts a frozen chip as an IMU failure after IMU_STALE_S, long before
+        # counts a frozen chip as an IMU failure after loop.imu_stale_s, long before
         # stale_reads above re-initialises it.
         t = self._t_fresh if raw == self._last_raw and self._same > 0 else self._clock()
         mag = None

@@ -106,6 +106,9 @@ SCHEMA = Map({
         "command_ttl_s": (Num(gt=0, hi=60), 0.5),
         "command_ttl_max_s": (Num(gt=0, hi=60), 1.0),
         "require_joint_readback": (Bool(), True),
+        "readback_interval_s": (Num(gt=0, hi=60), 0.25),
+        "readback_max_age_s": (Num(gt=0, hi=60), 1.0),
+        "imu_stale_s": (Num(gt=0, hi=10), 0.1),
         "compensation_overflow": (Str(("clip", "shift")), "shift"),
     }),
     "gait": Map({
@@ -299,6 +302,9 @@ class LoopConfig:
     command_ttl: float = 0.5          # s, default lifetime of a command
     command_ttl_max: float = 1.0      # s, no command lives longer, whatever its own ttl
     require_joint_readback: bool = True   # refuse to stand up without reading the joints
+    readback_interval: float = 0.25   # s, joint read-back period while disarmed/calibrating
+    readback_max_age: float = 1.0     # s, the read-back that starts the stand-up is this fresh
+    imu_stale: float = 0.1            # s without a new IMU sample = an IMU failure
     compensation_overflow: str = "shift"  # shift | clip (see controller.py)
 
 
@@ -447,6 +453,11 @@ def _cross_checks(d: Dict[str, Any], errors: List[str]) -> None:
             and lp["command_ttl_s"] > lp["command_ttl_max_s"]:
         errors.append("loop.command_ttl_s: %g s is longer than loop.command_ttl_max_s (%g s)"
                       % (lp["command_ttl_s"], lp["command_ttl_max_s"]))
+    if lp.get("readback_interval_s") is not None and lp.get("readback_max_age_s") is not None \
+            and lp["readback_interval_s"] >= lp["readback_max_age_s"]:
+        errors.append("loop.readback_interval_s: %g s must be shorter than "
+                      "loop.readback_max_age_s (%g s), or no read-back is ever fresh enough "
+                      "to stand up" % (lp["readback_interval_s"], lp["readback_max_age_s"]))
     g = d["gait"]
     if g["type"] == "tripod" and g["duty_factor"] < 0.5:
         errors.append("gait.duty_factor: a tripod gait needs duty_factor >= 0.5 (three feet "
@@ -544,6 +555,8 @@ def _build(d: Dict[str, Any], source: str) -> RobotConfig:
             calibration_timeout=lp["calibration_timeout_s"], command_ttl=lp["command_ttl_s"],
             command_ttl_max=lp["command_ttl_max_s"],
             require_joint_readback=lp["require_joint_readback"],
+            readback_interval=lp["readback_interval_s"],
+            readback_max_age=lp["readback_max_age_s"], imu_stale=lp["imu_stale_s"],
             compensation_overflow=lp["compensation_overflow"]),
         supervisor=SupervisorConfig(
             tilt_crouch=sv["tilt_crouch_deg"] * deg, tilt_sit=sv["tilt_sit_deg"] * deg,

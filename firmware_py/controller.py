@@ -80,9 +80,7 @@ ON_FEET = (READY, WALKING, FIVE_LEG_TRANSITION)
 CROUCH_RATE = 0.02      # m/s, body lowering / raising speed for a crouch
 BACKOFF_ITERATIONS = 5   # posture back-off bisection steps at a joint limit
 SHIFT_TIME = 1.0        # s, five-leg transition: body shift, then leg lift (each)
-IMU_STALE_S = 0.1       # s without a new IMU sample = an IMU failure this tick
 MAX_DT_PERIODS = 2.0    # a tick never advances ramps/slews by more than this many periods
-READBACK_MAX_AGE_S = 1.0  # the joint read-back that starts the stand-up ramp is this fresh
 
 
 class Sample(NamedTuple):
@@ -144,6 +142,8 @@ class ControllerParams:
         self.cal_timeout = cfg.loop.calibration_timeout
         self.ttl = cfg.loop.command_ttl
         self.require_readback = bool(getattr(cfg.loop, "require_joint_readback", True))
+        self.readback_max_age = float(getattr(cfg.loop, "readback_max_age", 1.0))
+        self.imu_stale = float(getattr(cfg.loop, "imu_stale", 0.1))
         self.ttl_max = float(getattr(cfg.loop, "command_ttl_max", self.ttl))
         self.crouch_drop = cfg.loop.crouch_drop
         self.heading_gain = float(getattr(cfg.gait, "heading_hold_gain", 0.0))
@@ -336,20 +336,20 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
     # A sample returned twice (the IMU is slower than the loop, or held) is not
     # integrated twice; a sample time that jumps (re-initialised chip, lost
     # samples) is integrated over the loop dt at most. No new sample for
-    # IMU_STALE_S counts as an IMU failure for the supervisor (so an IMU slower
-    # than 1 / IMU_STALE_S = 10 Hz cannot be used); the IMU interval is
-    # integrated up to IMU_STALE_S.
+    # p.imu_stale (loop.imu_stale_s) counts as an IMU failure for the supervisor
+    # (so an IMU slower than 1 / imu_stale_s cannot be used); the IMU interval is
+    # integrated up to p.imu_stale.
     imu = sample.imu
     if imu is not None:
         t_imu = float(imu.t)
         if s.imu_t is None or t_imu > s.imu_t:
             dti = dt_loop if s.imu_t is None else t_imu - s.imu_t
-            if not dti <= IMU_STALE_S:       # lost samples / re-initialised chip
-                dti = min(dt_loop, IMU_STALE_S)
+            if not dti <= p.imu_stale:       # lost samples / re-initialised chip
+                dti = min(dt_loop, p.imu_stale)
             s.att = attitude.update_attitude(p.ap, s.att, imu.accel, imu.gyro, dti, imu.mag)
             s.imu_t = t_imu
             s.imu_fresh_t = sample.t
-        elif t_imu < s.imu_t - 1.0 or sample.t - s.imu_fresh_t > IMU_STALE_S:
+        elif t_imu < s.imu_t - 1.0 or sample.t - s.imu_fresh_t > p.imu_stale:
             imu = None
             if t_imu < s.imu_t - 1.0:        # the clock of the IMU restarted: resync
                 s.imu_t = None
@@ -420,7 +420,7 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
         att = s.att                       # a request this tick may have restarted it
         if att.calibrated and att.converged and not att.calibrating:
             if p.require_readback and (s.readback_t is None
-                                       or sample.t - s.readback_t > READBACK_MAX_AGE_S):
+                                       or sample.t - s.readback_t > p.readback_max_age):
                 # Without knowing where the legs are, the stand-up ramp would start
                 # from a guess (the sitting pose): a robot left standing would drop.
                 s.sup.latch("readback", "no joint read-back from the servos before "

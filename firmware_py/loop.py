@@ -174,6 +174,8 @@ class HalController:
         self.last_dt = 0.0
         self.last_targets = None
         self._prev: Optional[float] = None
+        self.readback_interval = float(getattr(cfg.loop, "readback_interval", 0.0))
+        self._readback_t: Optional[float] = None
 
     def tick(self, now: float, dt: Optional[float] = None) -> Dict[str, Any]:
         hal, s = self.hal, self.state
@@ -191,10 +193,17 @@ class HalController:
             volts = None
         joints = None
         if s.mode in (ctl.DISARMED, ctl.CALIBRATING):
-            try:
-                joints = hal.servos.read_joint_positions()
-            except HalError:
-                joints = None
+            # A joint read-back is slow on the real bus (~26 ms for 18 servos, longer
+            # than a 10 ms tick): read at loop.readback_interval_s only, which is
+            # enough to start the stand-up ramp from where the legs are.
+            if self._readback_t is None or now - self._readback_t >= self.readback_interval:
+                self._readback_t = now
+                try:
+                    joints = hal.servos.read_joint_positions()
+                except HalError:
+                    joints = None
+        else:
+            self._readback_t = None            # the next disarm reads at once
         sample = ctl.Sample(t=now, imu=imu, bus_ok=self._bus_ok, joints=joints, voltage=volts)
         if self.t_ready is None and self._auto_arm and not self._armed:
             cmd = Command(mode="arm", t=now)

@@ -134,3 +134,12 @@ def test_command_ttl_longer_than_its_cap_is_an_error():
     err = problems(long_ttl)
     assert any(p.startswith("loop.command_ttl_s: 2 s is longer than loop.command_ttl_max_s")
                for p in err.problems)
+
+
+def test_read_back_interval_must_leave_a_fresh_read_for_the_stand_up():
+    def slow_reads(d):
+        d["loop"]["readback_interval_s"] = 2.0
+        d["loop"].pop("readback_max_age_s", None)           # the default (1 s) counts too
+    err = problems(slow_reads)
+    assert any(p.startswith("loop.readback_interval_s: 2 s must be shorter than "
+                            "loop.readback_max_age_s (1 s)") for p in err.problems), err

@@ -378,3 +378,25 @@ def test_bus_down_freezes_the_targets_and_the_gait_so_the_reconnect_does_not_jum
     d.tick(walk, n=1)                                # the link is back
     assert np.abs(d.targets[-1] - held).max() <= normal_step + 1e-9
     assert d.recs[-1]["action"] == "hold"            # latched: the walk stops
+
+
+@pytest.mark.parametrize("stale_s, faulted", [(None, True), (0.3, False)])
+def test_imu_staleness_limit_comes_from_config(robot, stale_s, faulted):
+    """A 5 Hz IMU is an IMU failure with the default loop.imu_stale_s (0.1 s) and is
+    accepted when the config allows 0.3 s between samples."""
+    cfg = robot if stale_s is None else dataclasses.replace(
+        robot, loop=dataclasses.replace(robot.loop, imu_stale=stale_s))
+    assert robot.loop.imu_stale < 0.2 < 0.3
+    d = Driver(cfg)
+    d.tick(Command(mode="arm", t=d.t))
+    d.until("ready")
+    smp = LEVEL
+    faults = set()
+    for k in range(200):                                    # 2 s, a new sample every 0.2 s
+        d.t += d.dt
+        if k % 20 == 0:
+            smp = dataclasses.replace(LEVEL, t=d.t)
+        d.s, _, rec = ctl.step(d.s, ctl.Sample(t=d.t, imu=smp, bus_ok=True, voltage=8.0),
+                               None, d.dt)
+        faults.update(rec["faults"])
+    assert ("imu" in faults) == faulted

@@ -160,3 +160,29 @@ def test_auto_arming_still_hears_a_disarm_before_ready(robot):
         max_ticks=int(5.0 / robot.dt))
     assert states[10] == "calibrating"
     assert states[-1] == "disarmed" and "ready" not in states
+
+
+def test_joint_read_back_is_rate_limited_and_stops_once_on_the_feet(robot):
+    """A read-back of 18 servos takes ~26 ms on the real bus (longer than a tick):
+    while disarmed/calibrating the loop reads at loop.readback_interval_s only, the
+    stand-up still starts from a fresh read, and on the feet it never reads."""
+    hal = fake_hal(initial=np.zeros((6, 3)))
+    reads = []
+    plain = hal.servos.read_joint_positions
+
+    def counted():
+        reads.append(hal.clock.now())
+        return plain()
+    hal.servos.read_joint_positions = counted
+    recs = []
+    loop.run(hal, robot, lambda t: Command(), 1.0, on_tick=lambda r, s: recs.append(r))
+    stand = next(i for i, r in enumerate(recs) if r["state"] == "standing_up")
+    t_stand = recs[stand]["t"]
+    gaps = np.diff(reads)
+    interval = robot.loop.readback_interval
+    assert interval > 2 * robot.dt                  # the test means something
+    assert len(reads) >= 2 and np.all(gaps >= interval - 1e-9)
+    assert np.all(gaps <= interval + robot.dt + 1e-9)
+    assert all(t <= t_stand for t in reads)         # none after the stand-up starts
+    assert t_stand - reads[-1] <= robot.loop.readback_max_age
+

@@ -62,7 +62,10 @@ def run_board(args: argparse.Namespace) -> int:
 
     def _terminate(signum, frame):   # SIGTERM (systemd, timeout): clean up like Ctrl-C
         raise KeyboardInterrupt
-    signal.signal(signal.SIGTERM, _terminate)
+    # SIGINT too: a process started in the background by a non-interactive shell
+    # inherits SIGINT ignored, and Python then never raises KeyboardInterrupt.
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _terminate)
     emu.start()
     print("muto board emulator on %s%s" % (emu.port, (" (link %s)" % args.link) if args.link
                                               else ""))
