@@ -168,6 +168,7 @@ class HalController:
         self._auto_arm = auto_arm
         self._src_last: Optional[Command] = None      # last object the source returned
         self._src_stamped: Optional[Command] = None   # ... and its stamped copy
+        self._estop_sent: Optional[Command] = None    # the disarm last sent as torque-off
         # the inputs and output of the last tick (telemetry / replay logs)
         self.last_sample: Optional[ctl.Sample] = None
         self.last_command: Optional[Command] = None
@@ -233,13 +234,20 @@ class HalController:
         if rec["compute_s"] > self.compute_max:
             self.compute_max = rec["compute_s"]
         torque = rec["torque"]
+        # An operator's disarm is an e-stop: torque off is sent whatever the loop
+        # believes the servos are doing (after a crash and a restart the robot may
+        # still be powered while this loop starts out "disarmed").
+        estop = (not torque and cmd is not None and cmd.mode == "disarm"
+                 and cmd is not self._estop_sent)
         try:
-            if torque != self._torque:
+            if torque != self._torque or estop:
                 # at start-up the torque state is unknown: never switch a standing
                 # robot off just because the controller begins disarmed
-                if torque or self._torque is not None:
+                if torque or self._torque is not None or estop:
                     hal.servos.set_torque(torque)
                 self._torque = torque
+                if estop:
+                    self._estop_sent = cmd
             if torque:
                 hal.servos.write_joint_targets(targets, self.period)
             self._bus_ok = True

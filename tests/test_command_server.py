@@ -84,3 +84,28 @@ def test_an_estop_is_never_lost_behind_a_twist_stream():
         assert rx.poll() is None
     finally:
         rx.close()
+
+
+@pytest.mark.parametrize("payload", [b'{"vy": ' + b'9' * 400 + b'}',
+                                     b'{"ttl": ' + b'9' * 400 + b'}',
+                                     b'[' * 2000 + b']' * 2000])
+def test_a_malformed_datagram_is_rejected_and_the_estop_behind_it_heard(payload):
+    """Found by review: a 400-digit number (OverflowError in float()) or a deeply nested
+    array (RecursionError in json) escaped the parser and ended the control loop."""
+    with pytest.raises(ValueError):
+        parse_command(payload, 0.0)
+    rx = CommandReceiver(FakeClock(), port=0)
+    try:
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        tx.sendto(payload, rx.address)
+        tx.sendto(b'{"mode": "disarm"}', rx.address)
+        tx.close()
+        deadline = time.monotonic() + 2.0
+        cmd = None
+        while cmd is None and time.monotonic() < deadline:
+            cmd = rx.poll()                # must not raise: it runs inside the control tick
+            time.sleep(0.01)
+        assert cmd is not None and cmd.mode == "disarm"
+        assert rx.rejected == 1
+    finally:
+        rx.close()

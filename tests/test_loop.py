@@ -186,3 +186,28 @@ def test_joint_read_back_is_rate_limited_and_stops_once_on_the_feet(robot):
     assert all(t <= t_stand for t in reads)         # none after the stand-up starts
     assert t_stand - reads[-1] <= robot.loop.readback_max_age
 
+
+
+def test_operator_disarm_switches_torque_off_after_a_service_restart(robot):
+    """The service restarted (crash, systemd) while the servos were left powered: the
+    loop starts out 'disarmed' without touching them, but the operator's e-stop must
+    still send torque-off -- once, not every tick while the same command is held."""
+    hal = fake_hal(initial=np.zeros((6, 3)))
+    hal.servos.torque[:] = True                        # left standing by the crashed run
+    calls = []
+    plain = hal.servos.set_torque
+
+    def counted(enabled, joint=None):
+        calls.append(enabled)
+        plain(enabled, joint)
+    hal.servos.set_torque = counted
+    estop = Command(mode="disarm")
+    hc = loop.HalController(hal, robot, lambda t: estop if k >= 5 else None, auto_arm=False)
+    for k in range(20):
+        hc.tick(hal.clock.now(), robot.dt)
+        if k == 4:
+            assert hal.servos.torque.all() and calls == []   # start-up: left alone
+        hal.clock.advance(robot.dt)
+    assert hc.state.mode == "disarmed"
+    assert not hal.servos.torque.any(), "e-stop ignored: torque still on"
+    assert calls == [False]

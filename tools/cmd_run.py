@@ -134,7 +134,15 @@ def run(args: argparse.Namespace) -> int:
         ", telemetry %s" % writer.path if writer else ""), flush=True)
 
     def source(t_since_ready: float) -> Optional[Command]:
-        cmd = rx.poll()
+        try:
+            cmd = rx.poll()
+        except Exception as exc:  # noqa: BLE001 - the command path must not end the loop
+            # no operator link any more: no command this tick, and sit down
+            if not stop.requested:
+                print("hexapod run: command receiver failed (%s: %s), sitting down"
+                      % (type(exc).__name__, exc), file=sys.stderr, flush=True)
+                stop.requested = 1
+            cmd = None
         if stop.requested:
             if box["sit_sent"] is None:
                 box["sit_sent"] = hal.clock.now()

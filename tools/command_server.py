@@ -34,7 +34,7 @@ def parse_command(data: bytes, t: float) -> Command:
     """One datagram -> Command stamped at ``t``; ValueError with a clear message if bad."""
     try:
         obj = json.loads(data.decode("utf-8"))
-    except (UnicodeDecodeError, ValueError):
+    except (UnicodeDecodeError, ValueError, RecursionError):   # [[[[... nests too deep
         raise ValueError("not a JSON object: %r" % (data[:60],)) from None
     if not isinstance(obj, dict):
         raise ValueError("expected a JSON object, got %s" % type(obj).__name__)
@@ -47,7 +47,10 @@ def parse_command(data: bytes, t: float) -> Command:
             v = obj[key]
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ValueError("%s must be a number, got %r" % (key, v))
-            kw[key] = float(v)
+            try:
+                kw[key] = float(v)
+            except OverflowError:               # a 400-digit JSON integer
+                raise ValueError("%s is out of range: %.40s..." % (key, v)) from None
     if "leg" in obj:
         if isinstance(obj["leg"], bool) or not isinstance(obj["leg"], int):
             raise ValueError("leg must be an integer 0..5, got %r" % (obj["leg"],))
@@ -99,7 +102,7 @@ class CommandReceiver:
             try:
                 cmd = parse_command(data, self.clock.now())
                 self.received += 1
-            except ValueError as exc:
+            except Exception as exc:  # noqa: BLE001 - no datagram may end the control loop
                 self.rejected += 1
                 self.last_error = str(exc)
                 try:
