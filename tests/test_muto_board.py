@@ -301,7 +301,11 @@ def test_emulate_board_command_runs_until_interrupted(tmp_path):
         time.sleep(0.5)                        # let the emulator thread take the frames
     finally:
         p.send_signal(signal.SIGINT)
-        out, err = p.communicate(timeout=10)
+        try:
+            out, err = p.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()                           # never leave an emulator behind
+            out, err = p.communicate()
     assert p.returncode == 0, err
     assert "stopped: 7 frames received" in out
     assert not os.path.exists(link)
