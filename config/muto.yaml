@@ -210,6 +210,29 @@ supervisor:
   battery_ticks: 100      # ... for this many ticks in a row
   battery_unknown_ticks: 1000   # no battery reading this long (10 s): stop walking (HOLD)
 
+# Touch-down detection with foot contact sensors (firmware_py/touchdown.py). The Muto
+# has no foot sensors, so it is off; the simulator has them (hexapod experiment
+# transitions --footholds contact), and a robot with foot switches added turns it on
+# (the HAL then needs a hal.FootContacts).
+touchdown:
+  enabled: false
+  search_speed_mps: 0.1   # a foot that finds no ground at touch-down is lowered this fast
+                          # (the gait pauses meanwhile) ...
+  reach_mm: 40            # ... down to this far below the stance plane (leg range), then
+                          # the body is lowered (a translation: it never leans toward a
+                          # foot that is still probing) ...
+  max_depth_mm: 55        # ... until the foot is this far below the feet on the ground: no
+                          # ground there stops the walk (fault "foothold": an edge, a hole)
+  max_rise_mm: 30         # no foot stands higher than this above it (femur range ~36 mm)
+  retreat_mm: 30          # the body leans this far away from a foot that probes / found
+                          # nothing (the CoG never heads for an unfelt foothold)
+  accept_from: 0.5        # contacts from this fraction of the swing on are a touch-down
+                          # (earlier ones are the lift-off scraping the roof)
+  level_rate_mps: 0.05    # the body follows the mean plane of the footholds at this rate
+  level_to_probe: false   # true: ... including a foot still probing (crosses a ridge crest,
+                          # 6-8/10 in the sim; but leans the body toward an edge)
+  on_missing: stop        # stop | continue: walk on with a foot that found no ground
+
 # Hardware drivers (the simulator ignores this section).
 hardware:
   board:

@@ -56,6 +56,19 @@ def _per_joint(item: Any) -> Map:
 
 _RANGE = Seq(Num(), length=2)
 
+TOUCHDOWN_SPEC = Map({}, optional={
+    "enabled": (Bool(), False),
+    "search_speed_mps": (Num(gt=0, hi=1), 0.1),
+    "max_depth_mm": (Num(gt=0, hi=300), 55.0),
+    "reach_mm": (Num(gt=0, hi=200), 40.0),
+    "max_rise_mm": (Num(gt=0, hi=200), 30.0),
+    "retreat_mm": (Num(lo=0, hi=100), 30.0),
+    "accept_from": (Num(lo=0, hi=1), 0.5),
+    "level_rate_mps": (Num(lo=0, hi=1), 0.05),
+    "on_missing": (Str(("stop", "continue")), "stop"),
+    "level_to_probe": (Bool(), False),
+})
+
 SCHEMA = Map({
     "schema_version": Int(lo=1, hi=1),
     "name": Str(),
@@ -199,6 +212,10 @@ SCHEMA = Map({
             "dlpf_hz": Num(gt=0, hi=1000),
         }),
     }),
+}, optional={
+    # firmware_py/touchdown.py: foot contact sensors find the ground at touch-down
+    # (optional section: absent = disabled, the defaults below)
+    "touchdown": (TOUCHDOWN_SPEC, None),
 })
 
 
@@ -309,6 +326,21 @@ class LoopConfig:
 
 
 @dataclass(frozen=True)
+class TouchdownConfig:
+    """Touch-down detection with foot contact sensors (firmware_py/touchdown.py); SI."""
+    enabled: bool = False
+    search_speed: float = 0.1         # m/s, a foot lowered looking for the ground
+    max_depth: float = 0.055          # m below the feet on the ground: deeper = no ground
+    reach: float = 0.04               # m, lowest a foot goes below the stance plane
+    max_rise: float = 0.03            # m above it: no foot stands higher (joint range)
+    retreat: float = 0.03             # m, body shift away from a probing / missing foot
+    accept_from: float = 0.5          # swing time from which a contact is a touch-down
+    level_rate: float = 0.05          # m/s, removal of the footholds' mean plane
+    stop_on_missing: bool = True      # on_missing: stop (True) | continue
+    level_to_probe: bool = False      # levelling follows a probing foot (ridges; edge-unsafe)
+
+
+@dataclass(frozen=True)
 class SupervisorConfig:
     """Fault thresholds (firmware_py/supervisor.py); SI units."""
     tilt_crouch: float = math.radians(30.0)   # rad
@@ -399,6 +431,7 @@ class RobotConfig:
     imu_hardware: ImuHardwareConfig
     loop: LoopConfig = LoopConfig()
     supervisor: SupervisorConfig = SupervisorConfig()
+    touchdown: TouchdownConfig = TouchdownConfig()
 
     @property
     def dt(self) -> float:
@@ -501,6 +534,9 @@ def _build(d: Dict[str, Any], source: str) -> RobotConfig:
     ih = d["hardware"]["imu"]
     lp = d["loop"]
     sv = d["supervisor"]
+    td = d.get("touchdown")
+    if td is None:
+        td = TOUCHDOWN_SPEC.check({}, "touchdown", [])
     return RobotConfig(
         name=d["name"], source=source, geometry=geometry,
         joint_limits=_ro([[v * deg for v in d["joint_limits_deg"][j]] for j in JOINTS]),
@@ -565,6 +601,13 @@ def _build(d: Dict[str, Any], source: str) -> RobotConfig:
             bus_fault_ticks=sv["bus_fault_ticks"], battery_low=sv["battery_low_v"],
             battery_ticks=sv["battery_ticks"],
             battery_unknown_ticks=sv["battery_unknown_ticks"]),
+        touchdown=TouchdownConfig(
+            enabled=td["enabled"], search_speed=td["search_speed_mps"],
+            max_depth=td["max_depth_mm"] * mm, reach=td["reach_mm"] * mm,
+            max_rise=td["max_rise_mm"] * mm, retreat=td["retreat_mm"] * mm,
+            accept_from=td["accept_from"],
+            level_rate=td["level_rate_mps"], stop_on_missing=td["on_missing"] == "stop",
+            level_to_probe=td["level_to_probe"]),
     )
 
 

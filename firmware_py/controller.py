@@ -41,6 +41,11 @@ State machine (``state.mode``)::
   switches to the five-leg gait once the robot is ``ready``: the body first
   shifts away from the failed leg with all six feet down, then the failed foot
   is lifted to its parked position (``five_leg_transition``), then ``ready``.
+* touch-down (``touchdown.py``, with foot contact sensors and
+  ``cfg.touchdown.enabled``): each foot finds the ground at the end of its
+  swing (lowered until contact, the gait paused meanwhile) and keeps that
+  height offset; a foot that finds no ground within ``max_depth`` stops the
+  walk (fault ``foothold``, HOLD).
 
 Posture compensation and the joint limits: at the vendor standing pose the
 femur has only ~15 deg (about 19 mm of foot lift) before its -45 deg limit, and
@@ -69,7 +74,7 @@ from typing import Any, Dict, NamedTuple, Optional, Tuple
 
 import numpy as np
 
-from . import attitude, gait, kinematics, posture, stability, supervisor
+from . import attitude, gait, kinematics, posture, stability, supervisor, touchdown
 from .commands import Command
 
 DISARMED, CALIBRATING, STANDING_UP, READY, WALKING, SITTING, FIVE_LEG_TRANSITION = (
@@ -90,6 +95,7 @@ class Sample(NamedTuple):
     bus_ok: bool = True                        # the previous servo write succeeded
     joints: Optional[np.ndarray] = None        # (6, 3) read-back joint angles, or None
     voltage: Optional[float] = None            # V, or None
+    contacts: Optional[np.ndarray] = None      # (6,) bool foot contacts, or None (no sensors)
 
 
 def sitting_pose(cfg, feet_stand: np.ndarray) -> np.ndarray:
@@ -150,6 +156,7 @@ class ControllerParams:
         self.overflow = getattr(cfg.loop, "compensation_overflow", "clip")
         self._boxes: Dict[Any, Tuple[float, float, float, float]] = {}
         self.gp = self.gait_params(cfg.gait.failed_leg)
+        self.tp = touchdown.TouchdownParams.from_config(cfg)
         self.comp_box(self.gp)
 
     def comp_box(self, gp: gait.GaitParams) -> Tuple[float, float, float, float]:
@@ -216,7 +223,7 @@ class ControllerState:
                  "ramp_q0", "ramp_q1", "ramp_T", "ramp_t", "crouch", "comp_rx", "comp_ry",
                  "pivot", "margin", "ik_ok", "last_cmd", "cal_t", "trans_from", "trans_to",
                  "trans_stage", "trans_t", "ticks", "stance", "heading_ref", "shift_x",
-                 "shift_y", "park_blend", "imu_t", "imu_fresh_t", "readback_t")
+                 "shift_y", "park_blend", "imu_t", "imu_fresh_t", "readback_t", "td")
 
     def __init__(self, params: ControllerParams, q_initial: Optional[np.ndarray] = None):
         p = params
@@ -252,6 +259,7 @@ class ControllerState:
         self.imu_t: Optional[float] = None      # time stamp of the last IMU sample used
         self.imu_fresh_t = 0.0                   # loop time when a new IMU sample last came
         self.readback_t: Optional[float] = None  # last joint read-back while calibrating
+        self.td = touchdown.TouchdownState()     # foothold height offsets (touchdown.py)
 
     def copy(self) -> "ControllerState":
         c = ControllerState.__new__(ControllerState)
@@ -259,7 +267,7 @@ class ControllerState:
             v = getattr(self, k)
             if isinstance(v, np.ndarray):
                 v = v.copy()
-            elif isinstance(v, gait.GaitState):
+            elif isinstance(v, (gait.GaitState, touchdown.TouchdownState)):
                 v = v.copy()
             elif isinstance(v, supervisor.SupervisorState):
                 s = supervisor.SupervisorState(v.failed_leg)
@@ -440,18 +448,23 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
             # (e.g. from before an emergency disarm)
             s.mode = READY
             s.gs = gait.init_gait(s.gp)
+            s.td = touchdown.TouchdownState()
             s.post = posture.init_posture(p.pp)
             s.comp_rx = s.comp_ry = s.shift_x = s.shift_y = s.crouch = 0.0
             s.heading_ref = None
     elif mode == SITTING:
-        if s.gs.active:                                  # finish the steps first
-            feet, stance = gait.step(s.gp, s.gs, 0.0, 0.0, 0.0, dt)
+        # finish the steps first (not with a foot over an edge: the sit ramp starts
+        # from where the legs are)
+        if s.gs.active and not (p.tp.stop_on_missing and s.td.missing.any()):
+            hold = _touchdown_hold(s, sample.contacts, dt)
+            feet, stance = gait.step(s.gp, s.gs, 0.0, 0.0, 0.0, 0.0 if hold else dt)
+            feet, stance = _touchdown(s, feet, stance, sample.contacts, dt)
         elif s.comp_rx != 0.0 or s.comp_ry != 0.0 or s.crouch != 0.0 or s.shift_x != 0.0 \
                 or s.shift_y != 0.0:
             # relax the posture target; _pose slews tilt and shift after it
             s.post = posture.posture_relax(p.pp, s.post, dt)[0]
             s.crouch = max(0.0, s.crouch - CROUCH_RATE * dt)
-            feet, stance = s.gs.feet, gait.stance_mask(s.gp, s.gs)
+            feet, stance = touchdown.apply(s.td, s.gs.feet), gait.stance_mask(s.gp, s.gs)
         else:
             if s.ramp_T == 0.0:
                 _start_ramp(s, s.q_cmd, p.q_sit)
@@ -474,6 +487,7 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
         box = False
         if s.mode == FIVE_LEG_TRANSITION:
             feet, stance = _five_leg_transition(s, dt)
+            feet = touchdown.apply(s.td, feet)
         else:
             wz = _heading_hold(s, vx, vy, wz)
             want = vx != 0.0 or vy != 0.0 or wz != 0.0
@@ -484,7 +498,10 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
                     s.mode = WALKING
                 else:
                     vx = vy = wz = 0.0
-            feet, stance = gait.step(s.gp, s.gs, vx, vy, wz, dt)
+            # a foot searching for the ground pauses the gait (touchdown.py)
+            hold = _touchdown_hold(s, sample.contacts, dt)
+            feet, stance = gait.step(s.gp, s.gs, vx, vy, wz, 0.0 if hold else dt)
+            feet, stance = _touchdown(s, feet, stance, sample.contacts, dt)
             if s.mode == WALKING and not s.gs.active:
                 s.mode = READY
             box = want or s.gs.active
@@ -492,6 +509,7 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
         targets, ik_ok, margin = _pose(s, feet, stance, R, dt, posture_on=True, box=box)
     elif mode == FIVE_LEG_TRANSITION:
         feet, stance = _five_leg_transition(s, dt)
+        feet = touchdown.apply(s.td, feet)
         targets, ik_ok, margin = _pose(s, feet, stance, R, dt, posture_on=True)
 
     if targets is None:
@@ -510,8 +528,44 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
         else tuple(sorted(set(dec.faults) | set(s.sup.latched))), "failed_leg": s.gp.failed_leg,
         "calibrated": att.calibrated, "converged": att.converged,
         "heading_ref": s.heading_ref, "shift": (s.shift_x, s.shift_y), "frozen": frozen,
+        "foot_dz": s.td.dz.copy() if p.tp.enabled else None,
     }
     return s, targets, record
+
+
+def _walking_legs(gp: gait.GaitParams) -> np.ndarray:
+    legs = np.ones(6, bool)
+    if gp.failed_leg >= 0:
+        legs[gp.failed_leg] = False
+    return legs
+
+
+def _touchdown_hold(s: ControllerState, contacts: Optional[np.ndarray], dt: float) -> bool:
+    """Pause the gait this tick: a foot is about to end its swing without ground."""
+    tp = s.params.tp
+    if not tp.enabled:
+        return False
+    du = dt / max(s.gp.t_swing, 1e-9)
+    return touchdown.plan(tp, s.td, gait.swing_progress(s.gp, s.gs), du, _walking_legs(s.gp),
+                          contacts)
+
+
+def _touchdown(s: ControllerState, feet: np.ndarray, stance: np.ndarray,
+               contacts: Optional[np.ndarray], dt: float) -> Tuple[np.ndarray, np.ndarray]:
+    """The gait's feet with the foothold height offsets (``touchdown.py``); latches the
+    ``foothold`` fault when a foot found no ground."""
+    tp = s.params.tp
+    if not tp.enabled:
+        return feet, stance
+    neutral = s.gp.neutral
+    out, support = touchdown.update(tp, s.td, feet, gait.swing_progress(s.gp, s.gs),
+                                    neutral[:, 2], neutral[:, :2], _walking_legs(s.gp),
+                                    contacts, dt)
+    if tp.stop_on_missing and s.td.missing.any() and "foothold" not in s.sup.latched:
+        s.sup.latch("foothold", "no ground under foot %s within %.0f mm below the others"
+                    % (", ".join(str(i) for i in np.flatnonzero(s.td.missing)),
+                       tp.max_depth * 1e3))
+    return out, support & stance
 
 
 def _heading_hold(s: ControllerState, vx: float, vy: float, wz: float) -> float:

@@ -463,6 +463,18 @@ def _swing_point(gp: GaitParams, f, a, ni, u: float, vx: float, vy: float, wz: f
     f[2] = b0 * az + b1 * p1z + b2 * p2z + b3 * bz
 
 
+def swing_progress(gp: GaitParams, gs: GaitState) -> np.ndarray:
+    """(6,) normalised swing time u in [0, 1] of each swinging foot, -1 for the others
+    (feet in stance, skipping a swing, or parked)."""
+    u = np.full(6, -1.0)
+    sw = gp.swing_fraction
+    for i in range(6):
+        if gs.swing[i] and i != gp.failed_leg:
+            lam = (gs.phase - gp.offsets[i]) % 1.0
+            u[i] = 0.0 if lam > 1.0 - _EPS else min(1.0, lam / sw)
+    return u
+
+
 def touchdown_points(gp: GaitParams, vx: float, vy: float, wz: float) -> np.ndarray:
     """(6, 3) touch-down points n + s/2 of a steady gait with this twist."""
     n = gp.neutral

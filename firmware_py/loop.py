@@ -177,6 +177,11 @@ class HalController:
         self._prev: Optional[float] = None
         self.readback_interval = float(getattr(cfg.loop, "readback_interval", 0.0))
         self._readback_t: Optional[float] = None
+        # foot contacts: read only when the controller uses them
+        self._contacts = getattr(hal, "contacts", None) if cfg.touchdown.enabled else None
+        if cfg.touchdown.enabled and self._contacts is None:
+            raise ValueError("touchdown.enabled is true but this robot has no foot contact "
+                             "sensors (hal.contacts is None): set touchdown.enabled: false")
 
     def tick(self, now: float, dt: Optional[float] = None) -> Dict[str, Any]:
         hal, s = self.hal, self.state
@@ -205,7 +210,14 @@ class HalController:
                     joints = None
         else:
             self._readback_t = None            # the next disarm reads at once
-        sample = ctl.Sample(t=now, imu=imu, bus_ok=self._bus_ok, joints=joints, voltage=volts)
+        contacts = None
+        if self._contacts is not None:
+            try:
+                contacts = self._contacts.read()
+            except HalError:
+                contacts = None
+        sample = ctl.Sample(t=now, imu=imu, bus_ok=self._bus_ok, joints=joints, voltage=volts,
+                            contacts=contacts)
         if self.t_ready is None and self._auto_arm and not self._armed:
             cmd = Command(mode="arm", t=now)
             self._armed = True

@@ -29,6 +29,8 @@ Faults (name: trigger -> action, latched?)
     readback      no joint read-back before standing up     -> DISARM, latched
                   (controller, with loop.require_joint_readback)
     legs          a second leg marked failed (controller)  -> SIT,    latched
+    foothold      a foot found no ground within touchdown.max_depth_mm -> HOLD, latched
+                  (controller, with foot contact sensors; a roof edge, a hole)
 
 A latched fault stays until ``clear_faults`` (the operator's "reset"
 command); while latched its action holds. The tilt and margin checks run only
@@ -47,6 +49,7 @@ FAULT_ACTION = {
     "battery_unknown": HOLD,
     "readback": DISARM,
     "legs": SIT,
+    "foothold": HOLD,
 }
 
 

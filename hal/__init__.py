@@ -17,11 +17,11 @@ Conventions every implementation honours (see docs/conventions.md):
 * Time is seconds on the HAL clock (monotonic). A simulated clock may run
   faster than real time; the control loop only ever uses ``Clock``.
 """
-from .interfaces import Battery, Clock, Hal, Imu, ServoBus
+from .interfaces import Battery, Clock, FootContacts, Hal, Imu, ServoBus
 from .types import BusWriteResult, ImuSample
 from .errors import BusError, HalError, ImuError
 
 __all__ = [
-    "Battery", "BusError", "BusWriteResult", "Clock", "Hal", "HalError", "Imu",
+    "Battery", "BusError", "BusWriteResult", "Clock", "FootContacts", "Hal", "HalError", "Imu",
     "ImuError", "ImuSample", "ServoBus",
 ]

@@ -10,7 +10,7 @@ from typing import Callable, List, Optional, Tuple
 import numpy as np
 
 from .errors import BusError, ImuError
-from .interfaces import Battery, Clock, Hal, Imu, ServoBus
+from .interfaces import Battery, Clock, FootContacts, Hal, Imu, ServoBus
 from .types import BusWriteResult, ImuSample
 
 GRAVITY = 9.80665
@@ -101,6 +101,19 @@ class FakeBattery(Battery):
 
     def voltage(self) -> Optional[float]:
         return self.volts
+
+
+class FakeContacts(FootContacts):
+    """``script(t) -> (6,) bool`` foot contacts; all feet down by default."""
+
+    def __init__(self, clock: Clock, script: Optional[Callable[[float], np.ndarray]] = None):
+        self.clock = clock
+        self.script = script
+
+    def read(self) -> np.ndarray:
+        if self.script is None:
+            return np.ones(6, bool)
+        return np.asarray(self.script(self.clock.now()), bool)
 
 
 def fake_hal(initial: Optional[np.ndarray] = None, limits: Optional[np.ndarray] = None) -> Hal:

@@ -79,6 +79,17 @@ class Battery(abc.ABC):
         """Pack voltage, V, or None if not known right now."""
 
 
+class FootContacts(abc.ABC):
+    """Foot contact sensors (optional: the Muto has none; the simulator has them)."""
+
+    @abc.abstractmethod
+    def read(self) -> np.ndarray:
+        """(6,) bool, a foot touches the ground (legs in the vendor order).
+
+        Raises ``HalError`` if the sensors cannot be read right now.
+        """
+
+
 @dataclass
 class Hal:
     """The set of devices a controller runs on (one per composition root)."""
@@ -87,6 +98,7 @@ class Hal:
     servos: ServoBus
     imu: Imu
     battery: Battery
+    contacts: Optional[FootContacts] = None    # None: no foot contact sensors
 
     def close(self) -> None:
         for dev in (self.servos, self.imu):

@@ -28,8 +28,8 @@ from typing import Any, List, Optional, Tuple, Union
 import numpy as np
 
 from hexapod.firmware_py import kinematics as kin
-from hexapod.hal import (Battery, BusError, BusWriteResult, Clock, Hal, Imu, ImuError, ImuSample,
-                         ServoBus)
+from hexapod.hal import (Battery, BusError, BusWriteResult, Clock, FootContacts, Hal, Imu,
+                         ImuError, ImuSample, ServoBus)
 
 from .model import build_model, joint_name
 from .params import SimParams
@@ -147,6 +147,17 @@ class SimBattery(Battery):
         return self.volts
 
 
+class SimFootContacts(FootContacts):
+    """Foot switches from the touch sensors: force above ``foot_switch_threshold``."""
+
+    def __init__(self, sim: "SimHal"):
+        self._sim = sim
+
+    def read(self) -> np.ndarray:
+        s = self._sim
+        return s.data.sensordata[s._s_touch] > s.params.foot_switch_threshold
+
+
 class SimHal:
     """A simulated robot on a terrain; ``.hal`` for the controller, ``.truth`` for metrics.
 
@@ -209,7 +220,9 @@ class SimHal:
         self.servos = SimServoBus(self)
         self.imu = SimImu(self, rng)
         self.battery = SimBattery(p.battery_voltage)
-        self.hal = Hal(clock=self.clock, servos=self.servos, imu=self.imu, battery=self.battery)
+        self.contacts = SimFootContacts(self)
+        self.hal = Hal(clock=self.clock, servos=self.servos, imu=self.imu, battery=self.battery,
+                       contacts=self.contacts)
         from .truth import Truth
         self.truth = Truth(self)
         self.steps = 0

@@ -65,3 +65,6 @@ class SimParams:
     fallen_drop: float = 0.05        # m below the local surface = fell off
     settle_time: float = 0.5         # s of physics after placing the robot
     contact_threshold: float = 0.05  # N of foot touch force = contact
+    # Foot switches seen by the controller (hal.FootContacts, touchdown.py): a real
+    # switch needs some force; ~1/15 of a tripod foot's share of the weight.
+    foot_switch_threshold: float = 0.5  # N

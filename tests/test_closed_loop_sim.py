@@ -211,3 +211,32 @@ def test_shift_overflow_keeps_more_margin_than_clip_on_a_6_12_roof(robot):
         assert not res["fallen"] and min(res["true"]) > 0.0
         low[mode] = min(res["true"])
     assert low["shift"] > low["clip"] + 0.005
+
+
+def test_with_foot_contact_sensing_the_robot_stops_at_the_eave(robot):
+    """Walking backward down a 2/12 roof toward the eave (a 1 m drop): with touch-down
+    detection (touchdown.enabled, the simulated foot switches) the first foot that
+    finds no roof stops the walk -- fault foothold, gait frozen, the body leaning away
+    from the edge -- and the robot stays on the roof, torque on. (It stops late: the
+    other rear foot is already on the edge and slips off, so the body ends pitched
+    ~13 deg back over the eave; without contact sensing it tips further, faults on
+    tilt and sits down hanging over the edge.)"""
+    import dataclasses
+    from hexapod.sim_hal import make_terrain
+    cfg = dataclasses.replace(robot, touchdown=dataclasses.replace(robot.touchdown,
+                                                                   enabled=True))
+    terrain = make_terrain("pitch-2/12")
+    sim = SimHal(cfg, terrain=terrain, seed=0, realism=True, initial="standing")
+    recs = []
+    hc = loop.HalController(sim.hal, cfg, lambda t: Command(vy=-0.1))
+    loop.RateLoop(sim.hal.clock, cfg.dt).run(
+        lambda now, dt: (recs.append(hc.tick(now, dt)), not sim.truth.fallen())[1],
+        max_ticks=int(14.0 / cfg.dt))
+    faults = set().union(*(r["faults"] for r in recs))
+    assert "foothold" in faults and not {"tilt", "tilt_high"} & faults, faults
+    assert not sim.truth.fallen() and recs[-1]["torque"]
+    feet = sim.truth.foot_positions()
+    assert sim.truth.body_position()[1] > 0.0                # the body is above the roof
+    assert (feet[:, 1] > 0.0).sum() >= 4                     # most feet still on it
+    assert np.abs(sim.truth.body_angles()[:2]).max() < cfg.supervisor.tilt_crouch  # rad
+    assert len({r["phase"] for r in recs[-100:]}) == 1      # frozen, not stepping on

@@ -143,3 +143,17 @@ def test_read_back_interval_must_leave_a_fresh_read_for_the_stand_up():
     err = problems(slow_reads)
     assert any(p.startswith("loop.readback_interval_s: 2 s must be shorter than "
                             "loop.readback_max_age_s (1 s)") for p in err.problems), err
+
+
+def test_touchdown_section_is_optional_and_checked():
+    cfg = parse_robot_config({k: v for k, v in load_yaml_dict().items() if k != "touchdown"})
+    assert cfg.touchdown.enabled is False and cfg.touchdown.stop_on_missing
+    assert cfg.touchdown.reach == pytest.approx(0.04)
+
+    def bad(d):
+        d["touchdown"] = {"enabled": "yes", "on_missing": "jump", "max_depth_mm": -5,
+                          "search_speed": 0.1}
+    err = problems(bad)
+    for key in ("touchdown.enabled", "touchdown.on_missing", "touchdown.max_depth_mm",
+                "touchdown.search_speed"):
+        assert any(p.startswith(key + ":") for p in err.problems), (key, err.problems)

@@ -211,3 +211,11 @@ def test_operator_disarm_switches_torque_off_after_a_service_restart(robot):
     assert hc.state.mode == "disarmed"
     assert not hal.servos.torque.any(), "e-stop ignored: torque still on"
     assert calls == [False]
+
+
+def test_touchdown_without_contact_sensors_is_a_clear_error(robot):
+    import dataclasses
+    cfg = dataclasses.replace(robot, touchdown=dataclasses.replace(robot.touchdown,
+                                                                   enabled=True))
+    with pytest.raises(ValueError, match="touchdown.enabled.*no foot contact sensors"):
+        loop.HalController(fake_hal(), cfg, lambda t: None)

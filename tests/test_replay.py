@@ -6,14 +6,14 @@ import pytest
 
 from hexapod.firmware_py import loop as floop
 from hexapod.firmware_py.commands import Command
-from hexapod.hal.fake import FakeClock, FakeImu, FakeServoBus, FakeBattery
+from hexapod.hal.fake import FakeBattery, FakeClock, FakeContacts, FakeImu, FakeServoBus
 from hexapod.hal import Hal
 from hexapod.tools import cli
 from hexapod.tools.replay import replay, replay_record
 from hexapod.tools.telemetry import TelemetryWriter, read_log
 
 
-def _record_run(robot, path, seconds=4.0):
+def _record_run(robot, path, seconds=4.0, contacts=None):
     """Arm, stand, walk on the in-memory HAL with a noisy IMU; log like hexapod run does."""
     rng = np.random.default_rng(5)
     clock = FakeClock()
@@ -21,7 +21,8 @@ def _record_run(robot, path, seconds=4.0):
     def script(t):
         return (np.array([0.0, 0.3, 9.8]) + rng.normal(0, 0.05, 3), rng.normal(0, 0.002, 3))
     hal = Hal(clock=clock, servos=FakeServoBus(limits=robot.limits_per_joint),
-              imu=FakeImu(clock, script), battery=FakeBattery(7.9))
+              imu=FakeImu(clock, script), battery=FakeBattery(7.9),
+              contacts=None if contacts is None else FakeContacts(clock, contacts))
     writer = TelemetryWriter(path, header={"config": robot.source, "controller": "fuzzy",
                                            "swing": "bezier"})
     hc = floop.HalController(hal, robot, lambda t: Command(vy=0.08), auto_arm=True,
@@ -39,6 +40,24 @@ def test_replay_reproduces_the_recording_bit_for_bit(robot, tmp_path):
     _, recs = read_log(path)
     rep = replay(robot, recs)
     assert rep["identical"] and rep["ticks"] == len(recs) and rep["max_target_diff_deg"] == 0
+
+
+def test_replay_with_foot_contacts_is_bit_exact(robot, tmp_path):
+    """Touch-down detection on: the contacts are logged and replayed (a foot that finds
+    the ground only some ticks makes the gait pause and the offsets move)."""
+    import dataclasses
+    cfg = dataclasses.replace(robot, touchdown=dataclasses.replace(robot.touchdown,
+                                                                   enabled=True))
+    rng = np.random.default_rng(3)
+    path = str(tmp_path / "run.jsonl")
+    hc = _record_run(cfg, path, contacts=lambda t: rng.random(6) < 0.7)
+    _, recs = read_log(path)
+    assert any(r["input"]["contacts"] is not None for r in recs)
+    assert any(np.abs(r["foot_dz"]).max() > 0.001 for r in recs if r["foot_dz"] is not None)
+    rep = replay(cfg, recs)
+    assert rep["identical"] and rep["max_target_diff_deg"] == 0
+    assert not replay(robot, recs)["identical"]        # without touch-down it differs
+    assert hc.state.mode == "walking"
 
 
 def test_replay_detects_a_changed_controller_and_a_changed_log(robot, tmp_path):

@@ -89,3 +89,19 @@ def test_service_arms_walks_and_sits_down_on_sigint(tmp_path):
     assert header["source"] == "emulator"
     states = [r["state"] for r in recs]
     assert states[0] == "disarmed" and states[-1] == "disarmed" and "walking" in states
+
+
+def test_service_refuses_touchdown_without_foot_sensors(tmp_path):
+    """touchdown.enabled on a robot whose drivers give no foot contacts: a one-line
+    error naming the config, not a traceback, and the port is not left held."""
+    src = os.path.join(os.path.dirname(__file__), "..", "config", "muto.yaml")
+    text = open(src).read().replace("\n  enabled: false", "\n  enabled: true", 1)
+    assert "\n  enabled: true" in text
+    cfg = tmp_path / "robot.yaml"
+    cfg.write_text(text)
+    p = subprocess.run([sys.executable, "-m", "hexapod.tools.cli", "--config", str(cfg),
+                        "run", "--emulator", "--listen", "127.0.0.1:%d" % _free_port()],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode != 0
+    assert "touchdown.enabled is true but this robot has no foot contact sensors" in p.stderr
+    assert "Traceback" not in p.stderr

@@ -75,4 +75,8 @@ def main(argv: Optional[List[str]] = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # ``python -m hexapod.tools.cli``: run the imported module's main, not this
+    # __main__ copy, so errors raised by the command modules (which import
+    # hexapod.tools.cli.CommandError) are the class main() catches.
+    from hexapod.tools.cli import main as _main
+    sys.exit(_main())

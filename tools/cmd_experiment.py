@@ -5,7 +5,7 @@
                               [--json] [--out results.json]
     hexapod experiment transitions [--trials 10] [--terrains ridge,valley,flashing]
                                    [--timeout 25] [--speed 0.1] [--arms ours,baseline]
-                                   [--footholds plane|oracle|oracle-slope] [--seed 0] [--json]
+                                   [--footholds plane|contact|oracle|oracle-slope] [--seed 0] [--json]
                                    [--out results.json]
 
 Progress (one line per run) goes to stderr, the table (or ``--json``) to
@@ -59,8 +59,11 @@ def register(sub: "argparse._SubParsersAction") -> None:
     t.add_argument("--timeout", type=float, default=25.0,
                    help="simulated walking seconds before a run counts as not crossed "
                         "(default 25)")
-    t.add_argument("--footholds", choices=("plane", "oracle", "oracle-slope"), default="plane",
-                   help="plane: the controller as it is (default); oracle: DIAGNOSTIC, feet "
+    t.add_argument("--footholds", choices=("plane", "contact", "oracle", "oracle-slope"),
+                   default="plane",
+                   help="plane: the controller as it is (default); contact: touch-down "
+                        "detection with the simulated foot contact sensors "
+                        "(touchdown.enabled, firmware_py/touchdown.py); oracle: DIAGNOSTIC, feet "
                         "placed on the true simulated surface (what foot contact sensing "
                         "would give, tools/foothold_oracle.py); oracle-slope: DIAGNOSTIC, "
                         "stance plane tilted to the true local ground slope")

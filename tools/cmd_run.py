@@ -113,6 +113,10 @@ def run(args: argparse.Namespace) -> int:
                                 safe_pose=None)
     except HalError as exc:
         raise CommandError("cannot open the robot: %s" % exc)
+    if cfg.touchdown.enabled and hal.contacts is None:
+        hal.close()
+        raise CommandError("%s: touchdown.enabled is true but this robot has no foot contact "
+                           "sensors: set touchdown.enabled: false" % cfg.source)
     try:
         rx = CommandReceiver(hal.clock, args.listen[0], args.listen[1])
     except OSError as exc:

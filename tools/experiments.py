@@ -279,7 +279,7 @@ def slopes(cfg, trials: int = 5, pitches: Sequence[float] = (2, 4, 6), distance:
                       progress, out, meta)
 
 
-FOOTHOLDS = ("plane", "oracle", "oracle-slope")
+FOOTHOLDS = ("plane", "contact", "oracle", "oracle-slope")
 
 
 def _oracle_runner(runner: Runner, part: str) -> Runner:
@@ -299,7 +299,9 @@ def transitions(cfg, trials: int = 10, terrains: Sequence[str] = TRANSITIONS,
     """Paper Test 2: cross each transition from its start line to its goal line.
 
     ``footholds``: ``plane`` (the controller as it is: every foot on the stance
-    plane), ``oracle`` (diagnostic: feet moved onto the true surface,
+    plane), ``contact`` (touch-down detection with the simulated foot contact
+    sensors, ``firmware_py/touchdown.py``: the controller as it would run on a
+    robot with foot switches), ``oracle`` (diagnostic: feet moved onto the true surface,
     ``tools/foothold_oracle.py`` -- what touch-down detection would give; not
     available on the robot) or ``oracle-slope`` (diagnostic: the stance plane
     tilted to the best-fit plane of the true surface under the feet -- the most
@@ -311,7 +313,11 @@ def transitions(cfg, trials: int = 10, terrains: Sequence[str] = TRANSITIONS,
     if footholds not in FOOTHOLDS:
         raise ValueError("footholds: expected %s, got %r" % (" or ".join(FOOTHOLDS), footholds))
     run = runner or _default_runner()
-    if footholds != "plane":
+    if footholds == "contact":
+        import dataclasses
+        cfg = dataclasses.replace(cfg, touchdown=dataclasses.replace(cfg.touchdown,
+                                                                     enabled=True))
+    elif footholds != "plane":
         run = _oracle_runner(run, "plane" if footholds == "oracle-slope" else "residual")
     cases = []
     for name in terrains:
@@ -331,6 +337,9 @@ def transitions(cfg, trials: int = 10, terrains: Sequence[str] = TRANSITIONS,
         meta["notes"].append("footholds=oracle-slope: DIAGNOSTIC, the stance plane is tilted "
                              "to the best-fit plane of the true simulated surface under the "
                              "feet (a perfect ground-slope estimate)")
+    if footholds == "contact":
+        meta["notes"].append("footholds=contact: touch-down detection with the simulated "
+                             "foot contact sensors (touchdown.enabled); the Muto has none")
     if footholds == "oracle":
         meta["notes"].append("footholds=oracle: DIAGNOSTIC, the feet are placed on the true "
                              "simulated surface (what touch-down detection would give); the "

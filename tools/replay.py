@@ -33,7 +33,7 @@ def tick_inputs(hc) -> Dict[str, Any]:
     imu = smp.imu
     return {
         "t": smp.t, "dt": hc.last_dt, "bus_ok": smp.bus_ok, "voltage": smp.voltage,
-        "joints": smp.joints,
+        "joints": smp.joints, "contacts": smp.contacts,
         "imu": None if imu is None else {"t": imu.t, "accel": imu.accel, "gyro": imu.gyro,
                                          "mag": imu.mag},
         "cmd": None if cmd is None else {
@@ -60,8 +60,10 @@ def _sample(d: Dict[str, Any]):
                         gyro=np.array(i["gyro"], float),
                         mag=None if i["mag"] is None else np.array(i["mag"], float))
     joints = None if d["joints"] is None else np.array(d["joints"], float)
+    contacts = d.get("contacts")                  # logs from before foot contacts: none
     return ctl.Sample(t=d["t"], imu=imu, bus_ok=d["bus_ok"], joints=joints,
-                      voltage=d["voltage"])
+                      voltage=d["voltage"],
+                      contacts=None if contacts is None else np.array(contacts, bool))
 
 
 def _command(d: Optional[Dict[str, Any]]):

@@ -1,0 +1,225 @@
+"""Touch-down detection (firmware_py/touchdown.py): feet find lower and higher ground,
+the gait pauses while a foot probes, no ground stops the walk with the other feet down,
+the body leans away from an unfelt foothold, levelling removes the footholds' plane."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from hexapod.firmware_py import controller as ctl
+from hexapod.firmware_py import gait, touchdown
+from hexapod.firmware_py.commands import Command
+from hexapod.hal.types import ImuSample
+
+DT = 0.01
+MM = 1e-3
+
+
+@pytest.fixture(scope="module")
+def gp(robot):
+    return gait.GaitParams.from_config(robot, kind="tripod", swing="bezier")
+
+
+def params(**kw):
+    base = dict(enabled=True, level_rate=0.0)     # a rigid body: no levelling unless asked
+    base.update(kw)
+    return touchdown.TouchdownParams(**base)
+
+
+class World:
+    """The gait + touch-down on a body that does not move: foot i touches when it is
+    commanded at or below its ground, ``ground[i]`` m from the nominal stance plane."""
+
+    def __init__(self, gp, tp, ground, vy=0.1):
+        self.gp, self.tp = gp, tp
+        self.ground = np.array(ground, float)
+        self.gs = gait.init_gait(gp)
+        self.ts = touchdown.TouchdownState()
+        self.vy = vy
+        self.legs = np.ones(6, bool)
+        self.contacts = np.ones(6, bool)
+        self.out = gp.neutral.copy()
+        self.log = []
+
+    def tick(self):
+        gp, ts = self.gp, self.ts
+        u = gait.swing_progress(gp, self.gs)
+        hold = touchdown.plan(self.tp, ts, u, DT / gp.t_swing, self.legs, self.contacts)
+        phase = self.gs.phase
+        feet, _ = gait.step(gp, self.gs, 0.0, self.vy, 0.0, 0.0 if hold else DT)
+        u = gait.swing_progress(gp, self.gs)
+        self.out, support = touchdown.update(self.tp, ts, feet, u, gp.neutral[:, 2],
+                                             gp.neutral[:, :2], self.legs, self.contacts, DT)
+        nz = gp.neutral[:, 2]
+        self.contacts = self.out[:, 2] <= nz + self.ground + 1e-4
+        self.log.append(dict(hold=hold, phase=phase, support=support.copy(),
+                             dz=ts.dz.copy(), u=u.copy(), z=self.out[:, 2].copy()))
+        return self.log[-1]
+
+    def run(self, ticks):
+        for _ in range(ticks):
+            self.tick()
+        return self
+
+
+def test_disabled_is_the_plain_gait(gp):
+    tp = touchdown.TouchdownParams(enabled=False)
+    ts = touchdown.TouchdownState()
+    gs = gait.init_gait(gp)
+    for _ in range(200):
+        feet, stance = gait.step(gp, gs, 0.0, 0.1, 0.0, DT)
+        u = gait.swing_progress(gp, gs)
+        assert not touchdown.plan(tp, ts, u, 0.1, np.ones(6, bool), np.zeros(6, bool))
+        out, support = touchdown.update(tp, ts, feet, u, gp.neutral[:, 2], gp.neutral[:, :2],
+                                        np.ones(6, bool), np.zeros(6, bool), DT)
+        assert np.array_equal(out, feet) and np.array_equal(support, stance)
+
+
+def test_swing_progress_matches_the_gait_phase(gp):
+    gs = gait.init_gait(gp)
+    seen = []
+    for _ in range(120):
+        gait.step(gp, gs, 0.0, 0.1, 0.0, DT)
+        u = gait.swing_progress(gp, gs)
+        assert np.all((u == -1.0) == ~gs.swing)
+        assert np.all(u[gs.swing] >= 0.0) and np.all(u[gs.swing] <= 1.0)
+        seen.append(u[0])
+    swing0 = [v for v in seen if v >= 0]
+    assert np.all(np.diff(swing0[:30]) > 0)          # increases through a swing
+
+
+def test_on_flat_ground_every_foot_lands_and_the_gait_hardly_pauses(gp):
+    w = World(gp, params(), np.zeros(6)).run(400)
+    holds = sum(r["hold"] for r in w.log)
+    assert holds < 0.1 * len(w.log)                  # a tick or two at each touch-down
+    assert not w.ts.missing.any()
+    assert np.abs(w.ts.dz).max() < 3 * MM
+    assert all(r["support"].sum() >= 3 for r in w.log)
+
+
+def test_lower_ground_is_searched_with_the_gait_paused_and_found(gp):
+    ground = np.zeros(6)
+    ground[0] = -20 * MM                              # RF steps down 20 mm
+    w = World(gp, params(), ground).run(300)
+    runs, k = [], 0                                   # the pauses, as (start, length)
+    while k < len(w.log):
+        if w.log[k]["hold"]:
+            j = k
+            while j < len(w.log) and w.log[j]["hold"]:
+                j += 1
+            runs.append((k, j - k))
+            k = j
+        k += 1
+    start, n = max(runs, key=lambda r: r[1])
+    assert n >= 10                                    # 20 mm at 0.1 m/s: about 0.2 s
+    # while it probes, the gait does not move and the other tripod stays down
+    for r in w.log[start:start + n - 1]:              # (the last one: it has landed)
+        assert r["phase"] == w.log[start]["phase"]
+        assert r["support"][[5, 1, 3]].all() and not r["support"][0]
+    assert w.ts.dz[0] == pytest.approx(-20 * MM, abs=1.5 * MM)
+    assert not w.ts.missing.any()
+    assert np.abs(w.ts.dz[1:]).max() < 3 * MM
+
+
+def test_higher_ground_is_found_before_the_swing_ends(gp):
+    ground = np.zeros(6)
+    ground[0] = 15 * MM
+    w = World(gp, params(), ground)
+    for _ in range(80):
+        r = w.tick()
+        if w.ts.landed[0] and r["u"][0] >= 0:
+            break
+    assert w.ts.landed[0] and 0.5 <= r["u"][0] < 1.0        # landed mid-descent
+    assert w.ts.dz[0] == pytest.approx(15 * MM, abs=1.5 * MM)
+    z = r["z"][0]
+    w.run(20)                                        # keeps that height, no dig-in
+    assert w.ts.dz[0] == pytest.approx(15 * MM, abs=1.5 * MM)
+    assert min(x["z"][0] for x in w.log[-20:]) >= z - 1e-9
+
+
+def test_no_ground_stops_the_walk_with_every_other_foot_down(gp):
+    tp = params()
+    ground = np.zeros(6)
+    ground[0] = -1.0                                  # over the edge
+    w = World(gp, tp, ground).run(400)
+    assert w.ts.missing[0] and w.ts.hold
+    tail = w.log[-50:]
+    assert all(r["hold"] for r in tail)
+    assert len({r["phase"] for r in tail}) == 1       # frozen
+    assert all(not r["support"][0] and r["support"][1:].all() for r in tail)
+    # the foot went below its reach only by lowering the body (the others rose; this
+    # body does not really move, so they lose contact and follow the ground back down)
+    assert w.ts.dz[0] == pytest.approx(-tp.reach)
+    assert np.all(w.ts.dz[1:] > 0) and np.all(w.ts.dz[1:] <= tp.max_rise)
+    assert w.ts.dz[1:].mean() - w.ts.dz[0] >= tp.max_depth - 1 * MM
+    # ... and leans away from it: the feet move toward RF in the body frame
+    away = w.ts.shift @ gp.neutral[0, :2] / np.linalg.norm(gp.neutral[0, :2])
+    assert away == pytest.approx(tp.retreat, rel=1e-6)
+
+
+def test_on_missing_continue_walks_on(gp):
+    ground = np.zeros(6)
+    ground[0] = -1.0
+    w = World(gp, params(stop_on_missing=False), ground).run(400)
+    assert not w.log[-1]["hold"] and len({r["phase"] for r in w.log[-50:]}) > 1
+    assert not w.ts.shift.any()                       # nothing to lean away from for long
+
+
+def test_levelling_removes_the_plane_and_keeps_the_rest(gp):
+    tp = params(level_rate=0.05)
+    ts = touchdown.TouchdownState()
+    xy = gp.neutral[:, :2]
+    plane = 0.005 + 0.03 * xy[:, 0] - 0.05 * xy[:, 1]     # inside the reach / rise limits
+    bump = np.array([0.0, 0.006, 0.0, 0.0, -0.006, 0.0])   # middle legs: not a plane
+    A = np.c_[np.ones(6), xy]
+    bump -= A @ np.linalg.lstsq(A, bump, rcond=None)[0]     # its own plane removed
+    ts.dz[:] = plane + bump
+    ts.landed[:] = True
+    feet = gp.neutral.copy()
+    u = np.full(6, -1.0)
+    worst = []
+    for _ in range(200):
+        out, _ = touchdown.update(tp, ts, feet, u, gp.neutral[:, 2], xy, np.ones(6, bool),
+                                  np.ones(6, bool), DT)
+        worst.append(np.abs(ts.dz - bump).max())
+    assert worst[0] > 0.005 and worst[-1] < 1e-6
+    assert np.allclose(ts.dz, bump, atol=1e-6)
+    # rate limited: no foot moved more than level_rate * dt in one tick
+    assert np.all(np.abs(np.diff(worst)) <= 0.05 * DT + 1e-12)
+
+
+def _walking_driver(robot, contacts_fn, ticks):
+    cfg = dataclasses.replace(robot, touchdown=dataclasses.replace(robot.touchdown,
+                                                                   enabled=True))
+    s = ctl.init_controller(cfg)
+    t = 0.0
+    recs = []
+    imu = ImuSample(t=0.0, accel=np.array([0.0, 0.0, 9.80665]), gyro=np.zeros(3))
+    for k in range(ticks):
+        t += cfg.dt
+        cmd = Command(mode="arm", t=t) if k == 0 else Command(vy=0.1, t=t, ttl=0.5)
+        smp = ctl.Sample(t=t, imu=dataclasses.replace(imu, t=t), voltage=8.0,
+                         joints=s.params.q_stand.copy(), contacts=contacts_fn(s))
+        s, q, rec = ctl.step(s, smp, cmd, cfg.dt)
+        assert np.all(np.isfinite(q))
+        recs.append(rec)
+    return s, recs
+
+
+def test_controller_stops_when_the_feet_find_no_ground(robot):
+    """Contacts that never close (a robot lifted off the ground, or a dead sensor
+    reading False): the first tripod to land searches, finds nothing, the walk stops
+    (fault foothold, HOLD) with the gait frozen and torque on -- no sit, no drop."""
+    s, recs = _walking_driver(robot, lambda s: np.zeros(6, bool), 900)
+    walking = [r for r in recs if r["state"] == "walking"]
+    assert walking, [r["state"] for r in recs][::50]
+    last = recs[-1]
+    assert "foothold" in last["faults"] and last["action"] == "hold" and last["torque"]
+    assert len({r["phase"] for r in recs[-100:]}) == 1
+    assert s.td.missing.any()
+
+
+def test_controller_with_sensors_but_no_reading_keeps_walking(robot):
+    s, recs = _walking_driver(robot, lambda s: None, 600)
+    assert recs[-1]["state"] == "walking" and not recs[-1]["faults"]
+    assert not s.td.dz.any()
