@@ -64,7 +64,7 @@ gait's, unchanged.
 Pure logic, numbers in and out; ``update`` changes ``TouchdownState`` in place.
 """
 from dataclasses import dataclass
-from typing import Optional, Tuple
+from typing import Dict, Optional, Tuple
 
 import numpy as np
 
@@ -218,8 +218,7 @@ def update(tp: TouchdownParams, ts: TouchdownState, feet: np.ndarray, swing_u: n
         # remove the offsets' best-fit plane (rate limited): the body follows the ground
         # the feet stand on -- never a foot still probing (the body would lean over an
         # edge toward it; a searching foot gets more reach by the body lowering instead)
-        A = np.c_[np.ones(int(fit.sum())), neutral_xy[fit]]
-        coef = np.linalg.lstsq(A, dz[fit], rcond=None)[0]
+        coef = _plane_fit(neutral_xy, fit) @ dz[fit]
         plane = coef[0] + neutral_xy @ coef[1:]
         worst = float(np.abs(plane[fit]).max())
         if worst > 0.0:
@@ -254,6 +253,22 @@ def update(tp: TouchdownParams, ts: TouchdownState, feet: np.ndarray, swing_u: n
     # on the ground: stance feet, and swinging feet that have landed early
     support = (support | (ts.landed & legs)) & ~ts.searching
     return out, (support & ~ts.missing) if tp.stop_on_missing else support
+
+
+_PINV: Dict[bytes, np.ndarray] = {}
+
+
+def _plane_fit(neutral_xy: np.ndarray, fit: np.ndarray) -> np.ndarray:
+    """(3, n) least-squares operator: coefficients (a, b, c) of a + b x + c y from the
+    offsets of the ``fit`` feet (cached per foothold set: a few of 64 masks occur)."""
+    key = neutral_xy.tobytes() + fit.tobytes()
+    m = _PINV.get(key)
+    if m is None:
+        m = np.linalg.pinv(np.c_[np.ones(int(fit.sum())), neutral_xy[fit]])
+        if len(_PINV) > 256:
+            _PINV.clear()
+        _PINV[key] = m
+    return m
 
 
 def _search(tp: TouchdownParams, ts: TouchdownState, i: int, legs: np.ndarray,
