@@ -232,6 +232,7 @@ touchdown:
   level_to_probe: false   # true: ... including a foot still probing (crosses a ridge crest,
                           # 6-8/10 in the sim; but leans the body toward an edge)
   on_missing: stop        # stop | continue: walk on with a foot that found no ground
+  fault_ticks: 5          # contact reads failing this many ticks in a row: fault "contacts"
 
 # Hardware drivers (the simulator ignores this section).
 hardware:

@@ -67,6 +67,7 @@ TOUCHDOWN_SPEC = Map({}, optional={
     "level_rate_mps": (Num(lo=0, hi=1), 0.05),
     "on_missing": (Str(("stop", "continue")), "stop"),
     "level_to_probe": (Bool(), False),
+    "fault_ticks": (Int(lo=1, hi=100000), 5),
 })
 
 SCHEMA = Map({
@@ -338,6 +339,7 @@ class TouchdownConfig:
     level_rate: float = 0.05          # m/s, removal of the footholds' mean plane
     stop_on_missing: bool = True      # on_missing: stop (True) | continue
     level_to_probe: bool = False      # levelling follows a probing foot (ridges; edge-unsafe)
+    fault_ticks: int = 5              # contact reads failing this many ticks: fault "contacts"
 
 
 @dataclass(frozen=True)
@@ -607,7 +609,7 @@ def _build(d: Dict[str, Any], source: str) -> RobotConfig:
             max_rise=td["max_rise_mm"] * mm, retreat=td["retreat_mm"] * mm,
             accept_from=td["accept_from"],
             level_rate=td["level_rate_mps"], stop_on_missing=td["on_missing"] == "stop",
-            level_to_probe=td["level_to_probe"]),
+            level_to_probe=td["level_to_probe"], fault_ticks=td["fault_ticks"]),
     )
 
 

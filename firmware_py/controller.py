@@ -320,6 +320,7 @@ def _handle_mode_request(s: ControllerState, cmd: Command, sample: Sample) -> No
         s.mode = DISARMED          # not stood up yet: a sit request must never stand it up
     elif m == "reset" and s.mode in (READY, DISARMED) and not cmd.moving:
         supervisor.clear_faults(s.sup)
+        touchdown.clear_missing(s.td)      # a foot still without ground flags it again
     elif m == "fail_leg":
         s.sup.failed_leg = cmd.leg
 
@@ -454,17 +455,17 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
             s.heading_ref = None
     elif mode == SITTING:
         # finish the steps first (not with a foot over an edge: the sit ramp starts
-        # from where the legs are)
+        # from where the legs are); no more probing, the offsets stay as they are
+        touchdown.stop_search(s.td)
         if s.gs.active and not (p.tp.stop_on_missing and s.td.missing.any()):
-            hold = _touchdown_hold(s, sample.contacts, dt)
-            feet, stance = gait.step(s.gp, s.gs, 0.0, 0.0, 0.0, 0.0 if hold else dt)
-            feet, stance = _touchdown(s, feet, stance, sample.contacts, dt)
+            feet, stance = gait.step(s.gp, s.gs, 0.0, 0.0, 0.0, dt)
+            feet = _touchdown_frozen(s, feet)
         elif s.comp_rx != 0.0 or s.comp_ry != 0.0 or s.crouch != 0.0 or s.shift_x != 0.0 \
                 or s.shift_y != 0.0:
             # relax the posture target; _pose slews tilt and shift after it
             s.post = posture.posture_relax(p.pp, s.post, dt)[0]
             s.crouch = max(0.0, s.crouch - CROUCH_RATE * dt)
-            feet, stance = touchdown.apply(s.td, s.gs.feet), gait.stance_mask(s.gp, s.gs)
+            feet, stance = _touchdown_frozen(s, s.gs.feet), gait.stance_mask(s.gp, s.gs)
         else:
             if s.ramp_T == 0.0:
                 _start_ramp(s, s.q_cmd, p.q_sit)
@@ -487,7 +488,7 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
         box = False
         if s.mode == FIVE_LEG_TRANSITION:
             feet, stance = _five_leg_transition(s, dt)
-            feet = touchdown.apply(s.td, feet)
+            feet = _touchdown_frozen(s, feet)
         else:
             wz = _heading_hold(s, vx, vy, wz)
             want = vx != 0.0 or vy != 0.0 or wz != 0.0
@@ -509,7 +510,7 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
         targets, ik_ok, margin = _pose(s, feet, stance, R, dt, posture_on=True, box=box)
     elif mode == FIVE_LEG_TRANSITION:
         feet, stance = _five_leg_transition(s, dt)
-        feet = touchdown.apply(s.td, feet)
+        feet = _touchdown_frozen(s, feet)
         targets, ik_ok, margin = _pose(s, feet, stance, R, dt, posture_on=True)
 
     if targets is None:
@@ -550,22 +551,41 @@ def _touchdown_hold(s: ControllerState, contacts: Optional[np.ndarray], dt: floa
                           contacts)
 
 
+def _touchdown_frozen(s: ControllerState, feet: np.ndarray) -> np.ndarray:
+    """The feet with the current foothold offsets, nothing updated (sitting, five-leg)."""
+    if not s.params.tp.enabled:
+        return feet
+    return touchdown.compose(s.td, feet, gait.swing_progress(s.gp, s.gs), s.gp.neutral[:, 2],
+                             _walking_legs(s.gp))
+
+
 def _touchdown(s: ControllerState, feet: np.ndarray, stance: np.ndarray,
                contacts: Optional[np.ndarray], dt: float) -> Tuple[np.ndarray, np.ndarray]:
-    """The gait's feet with the foothold height offsets (``touchdown.py``); latches the
-    ``foothold`` fault when a foot found no ground."""
+    """The gait's feet with the foothold offsets and the feet really on the ground
+    (``touchdown.py``); latches ``foothold`` (a foot found no ground) and ``contacts``
+    (the sensor reads fail, or a switch never opens)."""
     tp = s.params.tp
     if not tp.enabled:
         return feet, stance
     neutral = s.gp.neutral
-    out, support = touchdown.update(tp, s.td, feet, gait.swing_progress(s.gp, s.gs),
+    td = s.td
+    out, support = touchdown.update(tp, td, feet, gait.swing_progress(s.gp, s.gs),
                                     neutral[:, 2], neutral[:, :2], _walking_legs(s.gp),
                                     contacts, dt)
-    if tp.stop_on_missing and s.td.missing.any() and "foothold" not in s.sup.latched:
+    latched = s.sup.latched
+    if tp.stop_on_missing and td.missing.any() and "foothold" not in latched:
         s.sup.latch("foothold", "no ground under foot %s within %.0f mm below the others"
-                    % (", ".join(str(i) for i in np.flatnonzero(s.td.missing)),
+                    % (", ".join(str(i) for i in np.flatnonzero(td.missing)),
                        tp.max_depth * 1e3))
-    return out, support & stance
+    if "contacts" not in latched:
+        if td.bad_reads >= tp.fault_ticks:
+            s.sup.latch("contacts", "foot contact sensors: %d reads in a row failed"
+                        % td.bad_reads)
+        elif td.stuck.any():
+            s.sup.latch("contacts", "the contact switch of foot %s never opened during a "
+                        "swing (stuck closed?)" % ", ".join(str(i) for i in
+                                                          np.flatnonzero(td.stuck)))
+    return out, support
 
 
 def _heading_hold(s: ControllerState, vx: float, vy: float, wz: float) -> float:
@@ -715,6 +735,12 @@ def _posed(s: ControllerState, feet: np.ndarray, trans, rx: float, ry: float) ->
 def _begin_five_leg(s: ControllerState, leg: int) -> None:
     gp_new = s.params.gait_params(leg)
     s.trans_from = s.gs.feet.copy()
+    if s.params.tp.enabled:
+        # the failed leg leaves the foothold offsets: it starts its transition from
+        # where it is (offsets included) and is parked without them
+        s.trans_from[leg] = _touchdown_frozen(s, s.gs.feet)[leg]
+        s.td.dz[leg] = 0.0
+        s.td.offset[leg] = 0.0
     s.trans_to = gp_new.neutral.copy()
     s.gp = gp_new
     s.mode = FIVE_LEG_TRANSITION

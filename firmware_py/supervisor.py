@@ -31,6 +31,8 @@ Faults (name: trigger -> action, latched?)
     legs          a second leg marked failed (controller)  -> SIT,    latched
     foothold      a foot found no ground within touchdown.max_depth_mm -> HOLD, latched
                   (controller, with foot contact sensors; a roof edge, a hole)
+    contacts      foot contact reads fail / a switch never opens   -> HOLD, latched
+                  (controller, touchdown.fault_ticks)
 
 A latched fault stays until ``clear_faults`` (the operator's "reset"
 command); while latched its action holds. The tilt and margin checks run only
@@ -50,6 +52,7 @@ FAULT_ACTION = {
     "readback": DISARM,
     "legs": SIT,
     "foothold": HOLD,
+    "contacts": HOLD,
 }
 
 

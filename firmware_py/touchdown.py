@@ -28,36 +28,46 @@ the foot last found it.
   tilt toward the probing foot, which over an edge would tip the robot after
   it. A foot ``max_depth`` below the feet on the ground without contact (or
   with no leg travel left to lower the body) is ``missing`` (a roof edge, a
-  hole): it is no
-  support, the gait stays frozen (every other foot down: no further lift-off
-  that could leave fewer than three feet on the roof) and the controller
+  hole): it is no support, the gait stays frozen (every other foot down: no
+  further lift-off that could leave fewer than three feet on the roof) and
+  the controller
   latches the supervisor fault ``foothold`` (HOLD). From there the operator
   sits the robot down (the sit ramp starts from where the legs are) or
   disarms.
-* Stance: the foot keeps its offset. A stance foot that has lost contact for
-  ``LOST_TICKS`` ticks in a row (the body moved on over a crease, or the foot
-  slips off an edge) is lowered at ``search_speed`` until it touches again;
-  at ``reach`` it is ``missing`` as above.
+* Stance: the foot keeps its offset, contact or not (a foot unloads when the
+  body starts to tip; lowering it after the ground then would push the body
+  over further).
 * Leaning away: while a foot probes (in proportion to how deep it is below
   where it expected the ground) or has found nothing, the body shifts up to
   ``retreat`` away from it (at ``search_speed``), so the CoG never heads for
   a foothold nobody has felt; walking backward off an eave the rear feet
-  reach the edge together and the four others must carry the robot.
+  reach the edge together and the four others must carry the robot. The
+  probing foot itself keeps its x/y (moving it would take it out of reach).
 * Levelling: the best-fit plane ``a + b x + c y`` of the offsets of the feet
-  on the ground (not a searching or missing one) over their neutral
-  footholds is removed at ``level_rate`` (m/s at the feet). Removing a
+  on the ground (not a missing one) over their neutral footholds is removed
+  at ``level_rate`` (m/s at the feet); while a foot probes the robot holds
+  still (no levelling), unless ``level_to_probe``, which also fits the
+  probing foot (needed to reach beyond a ridge crest; it leans the body
+  toward an edge, docs/results.md). Removing a
   plane from feet that stand on the ground tilts/raises the body, so the body
   comes to lie parallel to the mean ground under it and every leg stays in the
   middle of its range; the offsets that remain are the ground's non-planar
   part (the crease).
 
 ``on_missing: continue`` (``stop_on_missing=False``) instead walks on with a
-foot that found nothing (it stays at ``reach`` and counts as support, as
-the plane-footed gait would have it): for ground the legs cannot follow, at
-the price of no edge stop.
+foot that found nothing (it stays at ``reach`` and counts as support, as the
+plane-footed gait would have it): for ground the legs cannot follow, at the
+price of no edge stop.
 
-Without contact data (``contacts is None``: a failed read) the offsets are
-frozen (applied, not updated) and a pause in progress stays paused. Disabled
+Sensor faults: a failed read (``contacts is None``) freezes the offsets and
+lets a search in progress wait; ``fault_ticks`` failed reads in a row latch
+the supervisor fault ``contacts`` (HOLD). A search ends as ``missing`` after
+``max_search_time`` whatever the readings. A switch that never opened during
+a whole swing (stuck closed) is not believed -- the foot keeps its offset --
+and also latches ``contacts``. A missing stance foot that touches again is
+back; the operator's ``reset`` forgets the missing flags (a foot still
+without ground flags itself again). Sitting down stops any search and keeps
+the offsets; the five-leg switch drops the failed leg's offsets. Disabled
 (``touchdown.enabled: false``, a robot without sensors) the output is the
 gait's, unchanged.
 
@@ -67,9 +77,6 @@ from dataclasses import dataclass
 from typing import Dict, Optional, Tuple
 
 import numpy as np
-
-
-LOST_TICKS = 3     # a stance foot without contact this many ticks in a row has lost the ground
 
 
 @dataclass(frozen=True)
@@ -85,6 +92,12 @@ class TouchdownParams:
     stop_on_missing: bool = True   # no ground within reach: stop (True) or walk on (False)
     level_to_probe: bool = False   # the levelling follows a probing foot too (ridges; unsafe
                                    # at an edge: the body leans toward the unfelt foothold)
+    fault_ticks: int = 5           # contact reads failing this many ticks in a row: a fault
+
+    @property
+    def max_search_time(self) -> float:
+        """s, a search longer than this ends as ``missing`` (whatever the readings)."""
+        return 2.0 * (self.reach + self.max_depth) / self.search_speed
 
     @classmethod
     def from_config(cls, cfg) -> "TouchdownParams":
@@ -92,41 +105,64 @@ class TouchdownParams:
         if t is None:
             return cls()
         return cls(enabled=t.enabled, search_speed=t.search_speed, max_depth=t.max_depth,
-                   reach=t.reach, retreat=t.retreat, max_rise=t.max_rise, accept_from=t.accept_from, level_rate=t.level_rate,
-                   stop_on_missing=t.stop_on_missing, level_to_probe=t.level_to_probe)
+                   reach=t.reach, max_rise=t.max_rise, retreat=t.retreat,
+                   accept_from=t.accept_from, level_rate=t.level_rate,
+                   stop_on_missing=t.stop_on_missing, level_to_probe=t.level_to_probe,
+                   fault_ticks=t.fault_ticks)
 
 
 class TouchdownState:
     """Per-foot offsets and flags (one per controller, updated in place)."""
 
-    __slots__ = ("dz", "landed", "searching", "missing", "was_swing", "hold", "lost", "shift",
-                 "last")
+    __slots__ = ("dz", "offset", "shift", "landed", "searching", "missing", "was_swing",
+                 "opened", "stuck", "hold", "last", "search_t", "bad_reads")
 
     def __init__(self) -> None:
         self.dz = np.zeros(6)                   # m, ground under each foot vs nominal plane
+        self.offset = np.zeros((6, 2))          # m, x/y added to each foot (leaning away)
+        self.shift = np.zeros(2)                # m, the lean-away the feet on the ground share
         self.landed = np.zeros(6, bool)         # contact found since the last lift-off
         self.searching = np.zeros(6, bool)      # end of swing, lowered to find the ground
         self.missing = np.zeros(6, bool)        # searched as deep as allowed, found nothing
         self.was_swing = np.zeros(6, bool)      # swinging last tick
+        self.opened = np.zeros(6, bool)         # the switch opened since the last lift-off
+        self.stuck = np.zeros(6, bool)          # a whole swing without the switch opening
         self.hold = False                       # a foot searches: pause the gait
-        self.lost = np.zeros(6, int)            # stance ticks in a row without contact
-        self.shift = np.zeros(2)                # m, feet x/y offset: body leaning away
         self.last = np.zeros(6)                 # m, last commanded height vs the stance plane
+        self.search_t = np.zeros(6)             # s, time into the current search
+        self.bad_reads = 0                      # contact reads failed in a row
 
     def copy(self) -> "TouchdownState":
         c = TouchdownState()
-        c.dz, c.landed, c.searching = self.dz.copy(), self.landed.copy(), self.searching.copy()
-        c.missing, c.was_swing, c.hold = self.missing.copy(), self.was_swing.copy(), self.hold
-        c.lost, c.shift, c.last = self.lost.copy(), self.shift.copy(), self.last.copy()
+        for k in self.__slots__:
+            v = getattr(self, k)
+            setattr(c, k, v.copy() if isinstance(v, np.ndarray) else v)
         return c
 
 
-def apply(ts: TouchdownState, feet: np.ndarray) -> np.ndarray:
-    """The gait's feet with the current offsets (no update)."""
+def compose(ts: TouchdownState, feet: np.ndarray, swing_u: np.ndarray,
+            nominal_z: np.ndarray, legs: np.ndarray) -> np.ndarray:
+    """The gait's feet with the current offsets, without updating anything.
+
+    A swinging foot that has landed early stays on the ground it found (its
+    height is ``nominal_z + dz``, not the swing curve's); a leg that does not
+    walk (parked, failed) is left as the gait has it.
+    """
     out = np.array(feet, float)
-    out[:, 2] += ts.dz
-    out[:, :2] += ts.shift
+    base = out[:, 2].copy()
+    early = ts.landed & (swing_u >= 0.0)
+    base[early] = nominal_z[early]
+    out[legs, 2] = base[legs] + ts.dz[legs]
+    out[legs, :2] += ts.offset[legs]
     return out
+
+
+def support_mask(tp: TouchdownParams, ts: TouchdownState, swing_u: np.ndarray,
+                 legs: np.ndarray) -> np.ndarray:
+    """Feet on the ground: in stance or landed early, not searching, not missing (with
+    ``stop_on_missing``; walking on, a missing foot counts, as the plane gait has it)."""
+    m = ((swing_u < 0.0) | ts.landed) & legs & ~ts.searching
+    return m & ~ts.missing if tp.stop_on_missing else m
 
 
 def plan(tp: TouchdownParams, ts: TouchdownState, swing_u: np.ndarray, du: float,
@@ -141,17 +177,32 @@ def plan(tp: TouchdownParams, ts: TouchdownState, swing_u: np.ndarray, du: float
     if not tp.enabled:
         ts.hold = False
         return False
-    if contacts is None:            # a failed read: a pause in progress stays paused
-        return ts.hold
     if tp.stop_on_missing and ts.missing.any():   # no ground: frozen, all others down
         ts.hold = True
         return True
-    for i in range(6):
-        if legs[i] and swing_u[i] >= 0.0 and not ts.landed[i] and not ts.missing[i] \
-                and swing_u[i] + du >= 1.0 - 1e-9:
-            ts.searching[i] = True
+    if contacts is not None:
+        for i in range(6):
+            if legs[i] and swing_u[i] >= 0.0 and not ts.landed[i] and not ts.missing[i] \
+                    and not ts.searching[i] and swing_u[i] + du >= 1.0 - 1e-9:
+                ts.searching[i] = True
+                ts.search_t[i] = 0.0
     ts.hold = bool(ts.searching.any())
     return ts.hold
+
+
+def stop_search(ts: TouchdownState) -> None:
+    """End any search where it is (sitting down: no more probing; offsets kept)."""
+    ts.searching[:] = False
+    ts.hold = False
+
+
+def clear_missing(ts: TouchdownState) -> None:
+    """The operator's reset: forget which feet found nothing (they count as down)."""
+    ts.landed |= ts.missing
+    ts.missing[:] = False
+    ts.searching[:] = False
+    ts.stuck[:] = False
+    ts.hold = False
 
 
 def update(tp: TouchdownParams, ts: TouchdownState, feet: np.ndarray, swing_u: np.ndarray,
@@ -162,80 +213,117 @@ def update(tp: TouchdownParams, ts: TouchdownState, feet: np.ndarray, swing_u: n
     feet       -- the gait's feet this tick (nominal body frame, m)
     swing_u    -- ``gait.swing_progress``: u in [0, 1] for a swinging foot, -1 otherwise
     nominal_z  -- (6,) the gait's stance height of each foot (its ground, m)
-    neutral_xy -- (6, 2) neutral footholds (for the levelling plane)
+    neutral_xy -- (6, 2) neutral footholds (for the levelling plane and leaning away)
     legs       -- (6,) bool, the legs that walk (False: a parked, failed leg)
-    contacts   -- (6,) bool from the foot sensors, or None (frozen offsets)
-    The support mask is True for feet on the ground: in stance or landed early,
-    not searching, not missing (with ``stop_on_missing``), not parked.
+    contacts   -- (6,) bool from the foot sensors, or None (a failed read: frozen)
+    The support mask is ``support_mask``.
     """
-    support = (swing_u < 0.0) & legs
     if not tp.enabled:
         ts.hold = False
-        return apply(ts, feet), support
-    if contacts is None:        # a failed read: frozen
-        return apply(ts, feet), support & ~ts.missing
+        return np.array(feet, float), (swing_u < 0.0) & legs
+    if contacts is None:
+        # a failed read: nothing is learned, a search in progress waits (bounded by
+        # max_search_time); the controller counts bad_reads into a fault
+        ts.bad_reads += 1
+        _time_searches(tp, ts, dt)
+        ts.hold = bool(ts.searching.any()) or (tp.stop_on_missing and bool(ts.missing.any()))
+        return compose(ts, feet, swing_u, nominal_z, legs), support_mask(tp, ts, swing_u, legs)
+    ts.bad_reads = 0
     c = np.asarray(contacts, bool)
     dz = ts.dz
-    base = np.array(feet[:, 2], float)   # the foot height before its offset
     step_v = tp.search_speed * dt
     for i in range(6):
         if not legs[i]:
             continue
         u = swing_u[i]
-        if u < 0.0:                                    # stance: keep the ground it found
+        if u < 0.0:
+            # stance: keep the ground it found. A stance foot that reads no contact is
+            # NOT lowered after the ground: a foot unloads when the body starts to tip,
+            # and extending it then pushes the body over further (tried: it tipped the
+            # robot off the eave, docs/results.md).
             ts.was_swing[i] = ts.searching[i] = False
-            ts.lost[i] = 0 if c[i] else ts.lost[i] + 1
-            if ts.landed[i] and ts.lost[i] >= LOST_TICKS and not ts.missing[i]:
-                # it lost the ground (the body moved on over a crease, or it slips off
-                # an edge): follow the ground down (not for a flicker of a light foot)
-                dz[i] -= step_v
-                if dz[i] <= -tp.reach:
-                    dz[i] = -tp.reach
-                    ts.missing[i] = True
+            if c[i] and ts.missing[i]:                 # it has ground again (set down)
+                ts.missing[i] = False
+                ts.landed[i] = True
             continue
         if not ts.was_swing[i]:                        # lift-off: a new touch-down cycle
             ts.landed[i] = ts.searching[i] = ts.missing[i] = False
+            ts.opened[i] = False
         ts.was_swing[i] = True
+        if not c[i]:
+            ts.opened[i] = True
         if ts.landed[i]:
-            base[i] = nominal_z[i]                     # on the ground it found
             continue
-        if c[i] and (u >= tp.accept_from or ts.searching[i]):
+        if c[i] and ts.searching[i]:
             # the ground is where the foot was commanded last tick (the contact this
-            # sample reports is of that command); a foot standing higher than max_rise
-            # would leave the joint range: it presses down there instead
+            # sample reports is of that command) -- unless the switch never opened in
+            # the whole swing: stuck closed, it says nothing (the offset stays)
+            if ts.opened[i]:
+                dz[i] = min(ts.last[i], tp.max_rise)
+            ts.stuck[i] = not ts.opened[i]
+            ts.landed[i], ts.searching[i] = True, False
+        elif c[i] and u >= tp.accept_from and ts.opened[i]:
+            # higher ground, found early (a switch that never opened since lift-off
+            # is not believed: stuck closed, it would ratchet the foot upward); a
+            # foot above max_rise would leave the joint range: it presses down there
             dz[i] = min(ts.last[i], tp.max_rise)
-            base[i] = nominal_z[i]
             ts.landed[i] = True
-            ts.searching[i] = False
         elif ts.searching[i]:
-            _search(tp, ts, i, legs, swing_u, base[i] - nominal_z[i], step_v)
+            _search(tp, ts, i, legs, swing_u, feet[i, 2] - nominal_z[i], step_v)
+    _time_searches(tp, ts, dt)
     stop = tp.stop_on_missing and bool(ts.missing.any())
     ts.hold = bool(ts.searching.any()) or stop
+    if not stop and tp.level_rate > 0.0 and (tp.level_to_probe or not ts.hold):
+        _level(tp, ts, neutral_xy, legs, dt)
+    _lean_away(tp, ts, neutral_xy, legs, swing_u, step_v)
+    out = compose(ts, feet, swing_u, nominal_z, legs)
+    ts.last[:] = out[:, 2] - nominal_z
+    return out, support_mask(tp, ts, swing_u, legs)
+
+
+def _time_searches(tp: TouchdownParams, ts: TouchdownState, dt: float) -> None:
+    ts.search_t[ts.searching] += dt
+    late = ts.searching & (ts.search_t > tp.max_search_time)
+    if late.any():                                    # no answer in time: treat as no ground
+        ts.searching[late] = False
+        ts.missing[late] = True
+
+
+def _level(tp: TouchdownParams, ts: TouchdownState, neutral_xy: np.ndarray,
+           legs: np.ndarray, dt: float) -> None:
+    """Remove the offsets' best-fit plane (rate limited): the body follows the ground the
+    feet stand on -- a probing foot only with ``level_to_probe`` (otherwise the robot
+    holds still while a foot probes), never a missing one (the body would lean over the
+    edge)."""
     fit = legs & ~ts.missing
     if not tp.level_to_probe:
         fit &= ~ts.searching
-    if not stop and tp.level_rate > 0.0 and fit.sum() >= 3:
-        # remove the offsets' best-fit plane (rate limited): the body follows the ground
-        # the feet stand on -- never a foot still probing (the body would lean over an
-        # edge toward it; a searching foot gets more reach by the body lowering instead)
-        coef = _plane_fit(neutral_xy, fit) @ dz[fit]
-        plane = coef[0] + neutral_xy @ coef[1:]
-        worst = float(np.abs(plane[fit]).max())
-        if worst > 0.0:
-            k = min(1.0, tp.level_rate * dt / worst)
-            step = k * plane
-            step[~legs] = 0.0
-            dz[:] = np.clip(dz - step, -tp.reach, tp.max_rise)
-    # Lean away from the unknown: while a foot probes (more the deeper it goes) or
-    # has found nothing, the body shifts away from it (all feet move toward it in the
-    # body frame), so the CoG never heads for a foothold nobody has felt.
+    if fit.sum() < 3:
+        return
+    coef = _plane_fit(neutral_xy, fit) @ ts.dz[fit]
+    plane = coef[0] + neutral_xy @ coef[1:]
+    worst = float(np.abs(plane[fit]).max())
+    if worst > 0.0:
+        k = min(1.0, tp.level_rate * dt / worst)
+        step = k * plane
+        step[~legs] = 0.0
+        ts.dz[:] = np.clip(ts.dz - step, -tp.reach, tp.max_rise)
+
+
+def _lean_away(tp: TouchdownParams, ts: TouchdownState, neutral_xy: np.ndarray,
+               legs: np.ndarray, swing_u: np.ndarray, step_v: float) -> None:
+    """While a foot probes (more the deeper it is) or found nothing, the body shifts up to
+    ``retreat`` away from it: the feet on the ground (and in the air) move toward it in
+    the body frame by the same amount; a probing or missing foot keeps its own offset
+    (moving it would take it out of its reach)."""
     target = np.zeros(2)
     if tp.retreat > 0.0:
-        for i in np.flatnonzero(legs & (ts.searching | (ts.missing & tp.stop_on_missing))):
+        away = legs & (ts.searching | (ts.missing & tp.stop_on_missing))
+        for i in np.flatnonzero(away):
             d = neutral_xy[i]
             n = float(np.hypot(d[0], d[1]))
             if n > 0.0:
-                w = 1.0 if ts.missing[i] else min(1.0, max(0.0, -dz[i]) / tp.reach)
+                w = 1.0 if ts.missing[i] else min(1.0, max(0.0, -ts.dz[i]) / tp.reach)
                 target += w * d / n
         n = float(np.hypot(target[0], target[1]))
         if n > 1.0:
@@ -246,13 +334,15 @@ def update(tp: TouchdownParams, ts: TouchdownState, feet: np.ndarray, swing_u: n
     if e > step_v:
         err *= step_v / e
     ts.shift += err
-    out = np.array(feet, float)
-    out[:, 2] = base + dz
-    out[legs, :2] += ts.shift
-    ts.last[:] = out[:, 2] - nominal_z
-    # on the ground: stance feet, and swinging feet that have landed early
-    support = (support | (ts.landed & legs)) & ~ts.searching
-    return out, (support & ~ts.missing) if tp.stop_on_missing else support
+    fixed = ts.searching | ts.missing
+    carried = legs & ~fixed
+    ts.offset[carried] += err                         # a rigid move of the body
+    # a swinging foot carrying an offset left from a search drifts to the shared one
+    free = legs & (swing_u >= 0.0) & ~ts.landed & ~fixed
+    for i in np.flatnonzero(free):
+        d = ts.shift - ts.offset[i]
+        e = float(np.hypot(d[0], d[1]))
+        ts.offset[i] += d if e <= step_v else d * (step_v / e)
 
 
 _PINV: Dict[bytes, np.ndarray] = {}
@@ -282,11 +372,10 @@ def _search(tp: TouchdownParams, ts: TouchdownState, i: int, legs: np.ndarray,
     dz[i] -= step_v
     if dz[i] < -tp.reach:
         lower = -tp.reach - dz[i]
+        dz[i] = -tp.reach
         if ground.any() and float(dz[ground].max()) + lower <= tp.max_rise:
             dz[ground] += lower
-            dz[i] = -tp.reach
         else:
-            dz[i] = -tp.reach
             ts.searching[i] = False                   # no travel left: nothing within reach
             ts.missing[i] = True
             return

@@ -160,9 +160,13 @@ def test_no_ground_stops_the_walk_with_every_other_foot_down(gp):
 def test_on_missing_continue_walks_on(gp):
     ground = np.zeros(6)
     ground[0] = -1.0
-    w = World(gp, params(stop_on_missing=False), ground).run(400)
-    assert not w.log[-1]["hold"] and len({r["phase"] for r in w.log[-50:]}) > 1
-    assert not w.ts.shift.any()                       # nothing to lean away from for long
+    w = World(gp, params(stop_on_missing=False), ground)
+    missing_seen = False
+    for _ in range(400):
+        w.tick()
+        missing_seen |= bool(w.ts.missing[0])
+    assert missing_seen
+    assert len({r["phase"] for r in w.log[-150:]}) > 50     # the gait keeps going
 
 
 def test_levelling_removes_the_plane_and_keeps_the_rest(gp):
@@ -219,7 +223,154 @@ def test_controller_stops_when_the_feet_find_no_ground(robot):
     assert s.td.missing.any()
 
 
-def test_controller_with_sensors_but_no_reading_keeps_walking(robot):
+def test_controller_stops_walking_when_the_contact_reads_fail(robot):
+    """Sensors that stop answering: fault contacts (HOLD) after touchdown.fault_ticks
+    failed reads; the robot stops on its feet, torque on, nothing learned meanwhile."""
     s, recs = _walking_driver(robot, lambda s: None, 600)
-    assert recs[-1]["state"] == "walking" and not recs[-1]["faults"]
+    assert recs[-1]["state"] == "ready" and recs[-1]["torque"]
+    assert "contacts" in recs[-1]["faults"] and recs[-1]["action"] == "hold"
     assert not s.td.dz.any()
+
+
+def test_a_search_waiting_on_failed_reads_ends_and_sitting_finishes(robot):
+    """Found by review: a foot searching when the reads stopped kept the gait paused
+    for ever, and a sit request never finished. Now the search ends (max_search_time)
+    and sitting stops probing and sits down."""
+    box = {"k": 0}
+
+    def contacts(s):
+        box["k"] += 1
+        if s.td.searching.any() or box["k"] > 10 ** 6:
+            box["k"] = 10 ** 6 + 1                    # from the first search on: no reads
+            return None
+        return np.zeros(6, bool) if s.mode == "walking" else np.ones(6, bool)
+    cfg = dataclasses.replace(robot, touchdown=dataclasses.replace(robot.touchdown,
+                                                                   enabled=True))
+    s = ctl.init_controller(cfg)
+    t, states = 0.0, []
+    imu = ImuSample(t=0.0, accel=np.array([0.0, 0.0, 9.80665]), gyro=np.zeros(3))
+    for k in range(3000):
+        t += cfg.dt
+        if k == 0:
+            cmd = Command(mode="arm", t=t)
+        elif k == 1500:
+            cmd = Command(mode="sit", t=t)
+        else:
+            cmd = Command(vy=0.1, t=t, ttl=0.5) if k < 1500 else None
+        smp = ctl.Sample(t=t, imu=dataclasses.replace(imu, t=t), voltage=8.0,
+                         joints=s.params.q_stand.copy(), contacts=contacts(s))
+        s, q, rec = ctl.step(s, smp, cmd, cfg.dt)
+        states.append(rec["state"])
+    assert "walking" in states and states[-1] == "disarmed"
+
+
+def _max_foot_step(log):
+    z = np.array([r["out"] for r in log])
+    return float(np.abs(np.diff(z, axis=0)).max())
+
+
+class JumpWorld(World):
+    """World that also keeps the full foot targets, and can drop contact reads."""
+
+    def __init__(self, *a, drop=None, **k):
+        super().__init__(*a, **k)
+        self.drop = drop
+
+    def tick(self):
+        if self.drop is not None and self.drop(len(self.log)):
+            keep = self.contacts
+            self.contacts = None
+            r = super().tick()
+            if self.contacts is None:
+                self.contacts = keep
+        else:
+            r = super().tick()
+        r["out"] = self.out.copy()
+        return r
+
+
+def test_foot_targets_never_jump_while_probing_leaning_or_on_failed_reads(gp):
+    """Found by review: the lean-away moved the probing foot itself out of its reach, and
+    a failed read dropped an early-landed foot back onto its swing curve (9-16 mm jumps).
+    Every foot target now moves at most a normal gait step per tick."""
+    plain = World(gp, params(), np.zeros(6))
+    for _ in range(400):
+        plain.tick()
+        plain.log[-1]["out"] = plain.out.copy()
+    limit = _max_foot_step(plain.log) + 1.5 * MM    # + search / lean speeds (1 mm/tick)
+    ground = np.zeros(6)
+    ground[[0, 4]] = [-1.0, 12 * MM]                  # no ground under RF, higher under LM
+    rng = np.random.default_rng(0)
+    w = JumpWorld(gp, params(level_rate=0.05), ground, drop=lambda k: rng.random() < 0.05)
+    w.run(500)
+    assert w.ts.missing[0] and np.hypot(*w.ts.shift) > 0.02      # it did lean away
+    assert _max_foot_step(w.log) <= limit, (_max_foot_step(w.log), limit)
+    assert np.allclose(w.log[-1]["out"][0, :2], w.log[-60]["out"][0, :2])  # RF stays put
+
+
+def test_a_stuck_closed_switch_is_a_fault_not_a_ratchet(gp):
+    """Found by review: a switch reading 'contact' all the time made every swing 'land'
+    at its height at mid-descent, ratcheting the feet up to max_rise."""
+    tp = params()
+    w = World(gp, tp, np.full(6, 1.0))               # the ground is 'everywhere above'
+    w.run(400)
+    assert w.ts.stuck.any()
+    assert np.abs(w.ts.dz).max() < 3 * MM
+
+
+def test_a_missing_stance_foot_that_touches_again_is_back(gp):
+    """Found by review: 'missing' never cleared, so a robot lifted and set down again
+    stayed faulted. A stance foot that reads contact again is back; one that does not
+    stays missing, and its missing-ness is never invented in stance (an unloaded stance
+    foot is not lowered: when the body tips that would push it over further)."""
+    tp = params()
+    ts = touchdown.TouchdownState()
+    ts.landed[:] = True
+    ts.missing[2] = True                              # RR found nothing at its touch-down
+    feet, u, legs = gp.neutral.copy(), np.full(6, -1.0), np.ones(6, bool)
+    nz, xy = gp.neutral[:, 2], gp.neutral[:, :2]
+    c = np.ones(6, bool)
+    c[[2, 5]] = False                                 # RR still nothing, LF unloaded
+    for _ in range(100):
+        _, support = touchdown.update(tp, ts, feet, u, nz, xy, legs, c, DT)
+    assert ts.missing[2] and not ts.missing[5] and ts.dz[5] == 0.0
+    assert not support[2] and support[5]
+    _, support = touchdown.update(tp, ts, feet, u, nz, xy, legs, np.ones(6, bool), DT)
+    assert not ts.missing.any() and support.all()
+
+
+def test_the_support_mask_does_not_depend_on_a_failed_read(gp):
+    for stop in (True, False):
+        tp = params(stop_on_missing=stop)
+        ts = touchdown.TouchdownState()
+        ts.missing[3] = ts.landed[1] = True
+        u = np.array([-1.0, 0.7, -1.0, -1.0, 0.3, -1.0])
+        args = (gp.neutral.copy(), u, gp.neutral[:, 2], gp.neutral[:, :2], np.ones(6, bool))
+        a = touchdown.support_mask(tp, ts, u, np.ones(6, bool))
+        _, b = touchdown.update(tp, ts.copy(), *args, None, DT)
+        assert np.array_equal(a, b)
+        assert a[1] and not a[4] and a[3] == (not stop)
+
+
+def test_five_leg_switch_drops_the_failed_legs_offsets(robot):
+    """Found by review: the parked foot kept its old height offset (24 mm low)."""
+    from hexapod.firmware_py import kinematics
+    cfg = dataclasses.replace(robot, touchdown=dataclasses.replace(robot.touchdown,
+                                                                   enabled=True))
+    s = ctl.init_controller(cfg)
+    imu = ImuSample(t=0.0, accel=np.array([0.0, 0.0, 9.80665]), gyro=np.zeros(3))
+    t = 0.0
+    for k in range(1200):
+        t += cfg.dt
+        cmd = None
+        if k == 0:
+            cmd = Command(mode="arm", t=t)
+        elif s.mode == "ready" and s.gp.failed_leg < 0 and not s.td.dz.any():
+            s.td.dz[:] = [-0.02, 0.01, 0.0, 0.0, 0.0, 0.01]   # as if found on a crease
+            cmd = Command(mode="fail_leg", leg=0, t=t)
+        smp = ctl.Sample(t=t, imu=dataclasses.replace(imu, t=t), voltage=8.0,
+                         joints=s.params.q_stand.copy(), contacts=np.ones(6, bool))
+        s, q, rec = ctl.step(s, smp, cmd, cfg.dt)
+    assert s.gp.failed_leg == 0 and s.mode == "ready"
+    foot = kinematics.legs_fk(cfg, q)[0]
+    assert np.allclose(foot, s.gp.park, atol=2e-3), (foot, s.gp.park)

@@ -189,9 +189,12 @@ def _run_cases(cfg, experiment: str, cases: List[Dict[str, Any]], arms: Sequence
         raise ValueError("trials must be >= 1, got %d" % trials)
     arms = check_arms(arms)
     total = len(cases) * len(arms) * trials
+    import dataclasses
     result: Dict[str, Any] = dict(meta, experiment=experiment, arms={a: ARMS[a] for a in arms},
                                   trials=trials, seeds=[seed + k for k in range(trials)],
-                                  machine=machine(), complete=False, runs=[], results=[])
+                                  machine=machine(), config=cfg.source,
+                                  touchdown=dataclasses.asdict(cfg.touchdown),
+                                  complete=False, runs=[], results=[])
     t0 = time.perf_counter()
     i = 0
     for case in cases:
