@@ -224,13 +224,13 @@ touchdown:
   max_depth_mm: 55        # ... until the foot is this far below the feet on the ground: no
                           # ground there stops the walk (fault "foothold": an edge, a hole)
   max_rise_mm: 30         # no foot stands higher than this above it (femur range ~36 mm)
-  retreat_mm: 30          # the body leans this far away from a foot that probes / found
+  retreat_mm: 50          # the body leans this far away from a foot that probes / found
                           # nothing (the CoG never heads for an unfelt foothold)
   accept_from: 0.5        # contacts from this fraction of the swing on are a touch-down
                           # (earlier ones are the lift-off scraping the roof)
   level_rate_mps: 0.05    # the body follows the mean plane of the footholds at this rate
-  level_to_probe: false   # true: ... including a foot still probing (crosses a ridge crest,
-                          # 6-8/10 in the sim; but leans the body toward an edge)
+  level_to_probe: false   # true: ... including a foot still probing (a few more ridges in
+                          # the sim, 12 vs 9 of 20; but it tips the robot off an eave)
   on_missing: stop        # stop | continue: walk on with a foot that found no ground
   fault_ticks: 5          # contact reads failing this many ticks in a row: fault "contacts"
 

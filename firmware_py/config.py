@@ -62,7 +62,7 @@ TOUCHDOWN_SPEC = Map({}, optional={
     "max_depth_mm": (Num(gt=0, hi=300), 55.0),
     "reach_mm": (Num(gt=0, hi=200), 40.0),
     "max_rise_mm": (Num(gt=0, hi=200), 30.0),
-    "retreat_mm": (Num(lo=0, hi=100), 30.0),
+    "retreat_mm": (Num(lo=0, hi=100), 50.0),
     "accept_from": (Num(lo=0, hi=1), 0.5),
     "level_rate_mps": (Num(lo=0, hi=1), 0.05),
     "on_missing": (Str(("stop", "continue")), "stop"),
@@ -334,7 +334,7 @@ class TouchdownConfig:
     max_depth: float = 0.055          # m below the feet on the ground: deeper = no ground
     reach: float = 0.04               # m, lowest a foot goes below the stance plane
     max_rise: float = 0.03            # m above it: no foot stands higher (joint range)
-    retreat: float = 0.03             # m, body shift away from a probing / missing foot
+    retreat: float = 0.05             # m, body shift away from a probing / missing foot
     accept_from: float = 0.5          # swing time from which a contact is a touch-down
     level_rate: float = 0.05          # m/s, removal of the footholds' mean plane
     stop_on_missing: bool = True      # on_missing: stop (True) | continue

@@ -86,7 +86,7 @@ class TouchdownParams:
     max_depth: float = 0.055       # m below the feet on the ground: deeper = no ground
     reach: float = 0.04            # m, lowest a foot goes below the stance plane (legs)
     max_rise: float = 0.03         # m above it: a foot never stands higher (joint range)
-    retreat: float = 0.03          # m, body shift away from a probing / missing foot
+    retreat: float = 0.05          # m, body shift away from a probing / missing foot
     accept_from: float = 0.5       # swing time u from which a contact is a touch-down
     level_rate: float = 0.05       # m/s at the feet, removal of the offsets' mean plane
     stop_on_missing: bool = True   # no ground within reach: stop (True) or walk on (False)

@@ -217,10 +217,10 @@ def test_with_foot_contact_sensing_the_robot_stops_at_the_eave(robot):
     """Walking backward down a 2/12 roof toward the eave (a 1 m drop): with touch-down
     detection (touchdown.enabled, the simulated foot switches) the first foot that
     finds no roof stops the walk -- fault foothold, gait frozen, the body leaning away
-    from the edge -- and the robot stays on the roof, torque on. (It stops late: the
-    other rear foot is already on the edge and slips off, so the body ends pitched
-    ~13 deg back over the eave; without contact sensing it tips further, faults on
-    tilt and sits down hanging over the edge.)"""
+    from the edge -- and the robot stays on the roof, torque on. (It stops late: both
+    rear feet reach the edge within a step, and the body pitches up to ~11 deg back
+    over the eave; without contact sensing it tips over, faults on tilt and sits down
+    hanging over the edge.)"""
     import dataclasses
     from hexapod.sim_hal import make_terrain
     cfg = dataclasses.replace(robot, touchdown=dataclasses.replace(robot.touchdown,
