@@ -551,12 +551,24 @@ def _touchdown_hold(s: ControllerState, contacts: Optional[np.ndarray], dt: floa
                           contacts)
 
 
+def _leg_reaches(s: ControllerState, leg: int, foot: np.ndarray) -> bool:
+    """Can ``leg`` put its foot at ``foot`` (nominal body frame) with the body pose of
+    the last tick (posture tilt, shift, crouch)? For a probing foot only."""
+    posed = kinematics.body_pose_feet(foot[None, :], (s.shift_x, s.shift_y, -s.crouch),
+                                      rx=s.comp_rx, ry=s.comp_ry, pivot=s.pivot)[0]
+    try:
+        kinematics.leg_ik(s.params.cfg, leg, posed)
+    except kinematics.IKError:
+        return False
+    return True
+
+
 def _touchdown_frozen(s: ControllerState, feet: np.ndarray) -> np.ndarray:
     """The feet with the current foothold offsets, nothing updated (sitting, five-leg)."""
     if not s.params.tp.enabled:
         return feet
-    return touchdown.compose(s.td, feet, gait.swing_progress(s.gp, s.gs), s.gp.neutral[:, 2],
-                             _walking_legs(s.gp))
+    return touchdown.follow(s.td, feet, gait.swing_progress(s.gp, s.gs), s.gp.neutral[:, 2],
+                            _walking_legs(s.gp))
 
 
 def _touchdown(s: ControllerState, feet: np.ndarray, stance: np.ndarray,
@@ -571,7 +583,7 @@ def _touchdown(s: ControllerState, feet: np.ndarray, stance: np.ndarray,
     td = s.td
     out, support = touchdown.update(tp, td, feet, gait.swing_progress(s.gp, s.gs),
                                     neutral[:, 2], neutral[:, :2], _walking_legs(s.gp),
-                                    contacts, dt)
+                                    contacts, dt, reach_ok=lambda i, p: _leg_reaches(s, i, p))
     latched = s.sup.latched
     if tp.stop_on_missing and td.missing.any() and "foothold" not in latched:
         s.sup.latch("foothold", "no ground under foot %s within %.0f mm below the others"

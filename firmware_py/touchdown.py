@@ -23,10 +23,10 @@ the foot last found it.
   has not touched yet *searches*: the gait pauses before its last swing tick
   (so the other feet are still down: in a tripod the next set lifts only when
   this one has landed) and ``dz[i]`` goes down at ``search_speed`` until
-  contact. At ``reach`` below the stance plane (the leg's range) the body is
-  lowered instead -- a pure translation of the feet on the ground, never a
-  tilt toward the probing foot, which over an edge would tip the robot after
-  it. A foot ``max_depth`` below the feet on the ground without contact (or
+  contact. Where the leg cannot go -- ``reach`` below the stance plane, or
+  wherever the controller's IK says no (``reach_ok``) -- the body is lowered
+  instead: a pure translation of the feet on the ground, never a tilt toward
+  the probing foot, which over an edge would tip the robot after it. A foot ``max_depth`` below the feet on the ground without contact (or
   with no leg travel left to lower the body) is ``missing`` (a roof edge, a
   hole): it is no support, the gait stays frozen (every other foot down: no
   further lift-off that could leave fewer than three feet on the roof) and
@@ -65,16 +65,20 @@ the supervisor fault ``contacts`` (HOLD). A search ends as ``missing`` after
 ``max_search_time`` whatever the readings. A switch that never opened during
 a whole swing (stuck closed) is not believed -- the foot keeps its offset --
 and also latches ``contacts``. A missing stance foot that touches again is
-back; the operator's ``reset`` forgets the missing flags (a foot still
-without ground flags itself again). Sitting down stops any search and keeps
-the offsets; the five-leg switch drops the failed leg's offsets. Disabled
+back; the operator's ``reset`` (accepted when ready or disarmed; from a
+``foothold`` stop, which keeps the gait frozen, the way out is sit or
+disarm) forgets the missing flags. Sitting down stops any search and keeps
+the offsets (the per-foot cycle bookkeeping still runs, ``follow``); the
+five-leg switch drops the failed leg's offsets. A foot that landed away from
+the shared lean-away offset keeps its own offset through its stance (it
+cannot slide on the roof) and rejoins the shared one in its next swing. Disabled
 (``touchdown.enabled: false``, a robot without sensors) the output is the
 gait's, unchanged.
 
 Pure logic, numbers in and out; ``update`` changes ``TouchdownState`` in place.
 """
 from dataclasses import dataclass
-from typing import Dict, Optional, Tuple
+from typing import Callable, Dict, Optional, Tuple
 
 import numpy as np
 
@@ -180,14 +184,36 @@ def plan(tp: TouchdownParams, ts: TouchdownState, swing_u: np.ndarray, du: float
     if tp.stop_on_missing and ts.missing.any():   # no ground: frozen, all others down
         ts.hold = True
         return True
-    if contacts is not None:
-        for i in range(6):
-            if legs[i] and swing_u[i] >= 0.0 and not ts.landed[i] and not ts.missing[i] \
-                    and not ts.searching[i] and swing_u[i] + du >= 1.0 - 1e-9:
-                ts.searching[i] = True
-                ts.search_t[i] = 0.0
+    # (whatever this tick's reading: with a failed read the search just waits -- a foot
+    # must never go into stance unprobed)
+    for i in range(6):
+        if legs[i] and swing_u[i] >= 0.0 and not ts.landed[i] and not ts.missing[i] \
+                and not ts.searching[i] and swing_u[i] + du >= 1.0 - 1e-9:
+            ts.searching[i] = True
+            ts.search_t[i] = 0.0
     ts.hold = bool(ts.searching.any())
     return ts.hold
+
+
+def _liftoff(ts: TouchdownState, swing_u: np.ndarray, legs: np.ndarray) -> None:
+    """Per-foot cycle bookkeeping, every tick on every path: a foot that starts a swing
+    begins a new touch-down cycle."""
+    swinging = (swing_u >= 0.0) & legs
+    new = swinging & ~ts.was_swing
+    ts.landed[new] = ts.searching[new] = ts.missing[new] = ts.opened[new] = False
+    ts.searching[~swinging] = False
+    ts.was_swing[:] = swinging
+
+
+def follow(ts: TouchdownState, feet: np.ndarray, swing_u: np.ndarray, nominal_z: np.ndarray,
+           legs: np.ndarray) -> np.ndarray:
+    """The gait's feet with the offsets as they are, nothing learned (sitting down, the
+    five-leg transition): the cycle bookkeeping still runs, so a foot that lifts off
+    really lifts."""
+    _liftoff(ts, swing_u, legs)
+    out = compose(ts, feet, swing_u, nominal_z, legs)
+    ts.last[:] = out[:, 2] - nominal_z
+    return out
 
 
 def stop_search(ts: TouchdownState) -> None:
@@ -207,7 +233,9 @@ def clear_missing(ts: TouchdownState) -> None:
 
 def update(tp: TouchdownParams, ts: TouchdownState, feet: np.ndarray, swing_u: np.ndarray,
            nominal_z: np.ndarray, neutral_xy: np.ndarray, legs: np.ndarray,
-           contacts: Optional[np.ndarray], dt: float) -> Tuple[np.ndarray, np.ndarray]:
+           contacts: Optional[np.ndarray], dt: float,
+           reach_ok: Optional[Callable[[int, np.ndarray], bool]] = None
+           ) -> Tuple[np.ndarray, np.ndarray]:
     """After the gait step. Returns (feet (6, 3) with the offsets, support mask (6,)).
 
     feet       -- the gait's feet this tick (nominal body frame, m)
@@ -216,18 +244,24 @@ def update(tp: TouchdownParams, ts: TouchdownState, feet: np.ndarray, swing_u: n
     neutral_xy -- (6, 2) neutral footholds (for the levelling plane and leaning away)
     legs       -- (6,) bool, the legs that walk (False: a parked, failed leg)
     contacts   -- (6,) bool from the foot sensors, or None (a failed read: frozen)
+    reach_ok   -- ``f(leg, foot_xyz)``: can the leg put its foot there (the controller's
+                  IK with the current body pose)? A probing foot never goes where it
+                  cannot: there the body is lowered instead. None: ``reach`` only.
     The support mask is ``support_mask``.
     """
     if not tp.enabled:
         ts.hold = False
         return np.array(feet, float), (swing_u < 0.0) & legs
+    _liftoff(ts, swing_u, legs)
     if contacts is None:
         # a failed read: nothing is learned, a search in progress waits (bounded by
         # max_search_time); the controller counts bad_reads into a fault
         ts.bad_reads += 1
         _time_searches(tp, ts, dt)
         ts.hold = bool(ts.searching.any()) or (tp.stop_on_missing and bool(ts.missing.any()))
-        return compose(ts, feet, swing_u, nominal_z, legs), support_mask(tp, ts, swing_u, legs)
+        out = compose(ts, feet, swing_u, nominal_z, legs)
+        ts.last[:] = out[:, 2] - nominal_z
+        return out, support_mask(tp, ts, swing_u, legs)
     ts.bad_reads = 0
     c = np.asarray(contacts, bool)
     dz = ts.dz
@@ -241,15 +275,10 @@ def update(tp: TouchdownParams, ts: TouchdownState, feet: np.ndarray, swing_u: n
             # NOT lowered after the ground: a foot unloads when the body starts to tip,
             # and extending it then pushes the body over further (tried: it tipped the
             # robot off the eave, docs/results.md).
-            ts.was_swing[i] = ts.searching[i] = False
             if c[i] and ts.missing[i]:                 # it has ground again (set down)
                 ts.missing[i] = False
                 ts.landed[i] = True
             continue
-        if not ts.was_swing[i]:                        # lift-off: a new touch-down cycle
-            ts.landed[i] = ts.searching[i] = ts.missing[i] = False
-            ts.opened[i] = False
-        ts.was_swing[i] = True
         if not c[i]:
             ts.opened[i] = True
         if ts.landed[i]:
@@ -269,7 +298,7 @@ def update(tp: TouchdownParams, ts: TouchdownState, feet: np.ndarray, swing_u: n
             dz[i] = min(ts.last[i], tp.max_rise)
             ts.landed[i] = True
         elif ts.searching[i]:
-            _search(tp, ts, i, legs, swing_u, feet[i, 2] - nominal_z[i], step_v)
+            _search(tp, ts, i, legs, swing_u, feet[i], nominal_z[i], step_v, reach_ok)
     _time_searches(tp, ts, dt)
     stop = tp.stop_on_missing and bool(ts.missing.any())
     ts.hold = bool(ts.searching.any()) or stop
@@ -334,7 +363,7 @@ def _lean_away(tp: TouchdownParams, ts: TouchdownState, neutral_xy: np.ndarray,
     if e > step_v:
         err *= step_v / e
     ts.shift += err
-    fixed = ts.searching | ts.missing
+    fixed = ts.searching | (ts.missing & tp.stop_on_missing)
     carried = legs & ~fixed
     ts.offset[carried] += err                         # a rigid move of the body
     # a swinging foot carrying an offset left from a search drifts to the shared one
@@ -362,24 +391,30 @@ def _plane_fit(neutral_xy: np.ndarray, fit: np.ndarray) -> np.ndarray:
 
 
 def _search(tp: TouchdownParams, ts: TouchdownState, i: int, legs: np.ndarray,
-            swing_u: np.ndarray, lift: float, step_v: float) -> None:
-    """Lower searching foot ``i`` by ``step_v``. At the leg's reach the body is lowered
-    instead (all feet on the ground shorten their legs: a pure translation, never a
-    tilt toward the foot); deeper than ``max_depth`` below the feet on the ground,
-    or with no body travel left, the foot is ``missing``."""
+            swing_u: np.ndarray, foot: np.ndarray, nominal_z: float, step_v: float,
+            reach_ok: Optional[Callable[[int, np.ndarray], bool]]) -> None:
+    """Lower searching foot ``i`` by ``step_v``. Where the leg cannot go (``reach`` below
+    the stance plane, or ``reach_ok`` says no) the body is lowered instead (all feet on
+    the ground shorten their legs: a pure translation, never a tilt toward the foot);
+    deeper than ``max_depth`` below the feet on the ground, or with no body travel
+    left, the foot is ``missing``."""
     dz = ts.dz
     ground = legs & ~ts.searching & ~ts.missing & ((swing_u < 0.0) | ts.landed)
-    dz[i] -= step_v
-    if dz[i] < -tp.reach:
-        lower = -tp.reach - dz[i]
-        dz[i] = -tp.reach
+    want = max(dz[i] - step_v, -tp.reach)
+    if reach_ok is not None and want < dz[i]:
+        p = np.array([foot[0] + ts.offset[i, 0], foot[1] + ts.offset[i, 1], foot[2] + want])
+        if not reach_ok(i, p):
+            want = dz[i]                              # the leg cannot go lower here
+    lower = step_v - (dz[i] - want)                   # what the foot could not do ...
+    dz[i] = want
+    if lower > 1e-12:
         if ground.any() and float(dz[ground].max()) + lower <= tp.max_rise:
-            dz[ground] += lower
+            dz[ground] += lower                       # ... the body does: it goes down
         else:
             ts.searching[i] = False                   # no travel left: nothing within reach
             ts.missing[i] = True
             return
     ref = float(dz[ground].mean()) if ground.any() else 0.0
-    if lift + dz[i] - ref <= -tp.max_depth:
+    if (foot[2] - nominal_z) + dz[i] - ref <= -tp.max_depth:
         ts.searching[i] = False                       # nothing there: a roof edge, a hole
         ts.missing[i] = True

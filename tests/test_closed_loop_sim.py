@@ -217,21 +217,27 @@ def test_with_foot_contact_sensing_the_robot_stops_at_the_eave(robot):
     """Walking backward down a 2/12 roof toward the eave (a 1 m drop): with touch-down
     detection (touchdown.enabled, the simulated foot switches) the first foot that
     finds no roof stops the walk -- fault foothold, gait frozen, the body leaning away
-    from the edge -- and the robot stays on the roof, torque on. (It stops late: both
-    rear feet reach the edge within a step, and the body pitches up to ~11 deg back
-    over the eave; without contact sensing it tips over, faults on tilt and sits down
-    hanging over the edge.)"""
+    from the edge -- and the robot stays on the roof, torque on. (Without contact
+    sensing it tips over, faults on tilt and sits down hanging over the edge.)"""
     import dataclasses
     from hexapod.sim_hal import make_terrain
     cfg = dataclasses.replace(robot, touchdown=dataclasses.replace(robot.touchdown,
                                                                    enabled=True))
     terrain = make_terrain("pitch-2/12")
+    from hexapod.firmware_py import kinematics
     sim = SimHal(cfg, terrain=terrain, seed=0, realism=True, initial="standing")
-    recs = []
+    recs, steps = [], []
     hc = loop.HalController(sim.hal, cfg, lambda t: Command(vy=-0.1))
-    loop.RateLoop(sim.hal.clock, cfg.dt).run(
-        lambda now, dt: (recs.append(hc.tick(now, dt)), not sim.truth.fallen())[1],
-        max_ticks=int(14.0 / cfg.dt))
+    prev = [None]
+
+    def tick(now, dt):
+        recs.append(hc.tick(now, dt))
+        feet = kinematics.legs_fk(cfg, hc.last_targets)
+        if prev[0] is not None and recs[-1]["state"] == "walking":
+            steps.append(np.abs(feet - prev[0]).max())
+        prev[0] = feet
+        return not sim.truth.fallen()
+    loop.RateLoop(sim.hal.clock, cfg.dt).run(tick, max_ticks=int(14.0 / cfg.dt))
     faults = set().union(*(r["faults"] for r in recs))
     assert "foothold" in faults and not {"tilt", "tilt_high"} & faults, faults
     assert not sim.truth.fallen() and recs[-1]["torque"]
@@ -240,3 +246,6 @@ def test_with_foot_contact_sensing_the_robot_stops_at_the_eave(robot):
     assert (feet[:, 1] > 0.0).sum() >= 4                     # most feet still on it
     assert np.abs(sim.truth.body_angles()[:2]).max() < cfg.supervisor.tilt_crouch  # rad
     assert len({r["phase"] for r in recs[-100:]}) == 1      # frozen, not stepping on
+    # the probing foot never went where its leg cannot (review: IK-clamped targets
+    # jumped 5-15 mm per tick there); a plain walk moves a foot <= ~3 mm per tick
+    assert max(steps) < 0.005, max(steps)

@@ -227,8 +227,9 @@ def test_controller_stops_walking_when_the_contact_reads_fail(robot):
     """Sensors that stop answering: fault contacts (HOLD) after touchdown.fault_ticks
     failed reads; the robot stops on its feet, torque on, nothing learned meanwhile."""
     s, recs = _walking_driver(robot, lambda s: None, 600)
-    assert recs[-1]["state"] == "ready" and recs[-1]["torque"]
+    assert recs[-1]["state"] in ("ready", "walking") and recs[-1]["torque"]
     assert "contacts" in recs[-1]["faults"] and recs[-1]["action"] == "hold"
+    assert len({r["phase"] for r in recs[-100:]}) == 1      # stopped (a probe may be frozen)
     assert not s.td.dz.any()
 
 
@@ -301,7 +302,7 @@ def test_foot_targets_never_jump_while_probing_leaning_or_on_failed_reads(gp):
     ground = np.zeros(6)
     ground[[0, 4]] = [-1.0, 12 * MM]                  # no ground under RF, higher under LM
     rng = np.random.default_rng(0)
-    w = JumpWorld(gp, params(level_rate=0.05), ground, drop=lambda k: rng.random() < 0.05)
+    w = JumpWorld(gp, params(level_rate=0.05), ground, drop=lambda k: rng.random() < 0.2)
     w.run(500)
     assert w.ts.missing[0] and np.hypot(*w.ts.shift) > 0.02      # it did lean away
     assert _max_foot_step(w.log) <= limit, (_max_foot_step(w.log), limit)
@@ -345,6 +346,7 @@ def test_the_support_mask_does_not_depend_on_a_failed_read(gp):
         ts = touchdown.TouchdownState()
         ts.missing[3] = ts.landed[1] = True
         u = np.array([-1.0, 0.7, -1.0, -1.0, 0.3, -1.0])
+        ts.was_swing[:] = u >= 0                          # mid-swing, not a new lift-off
         args = (gp.neutral.copy(), u, gp.neutral[:, 2], gp.neutral[:, :2], np.ones(6, bool))
         a = touchdown.support_mask(tp, ts, u, np.ones(6, bool))
         _, b = touchdown.update(tp, ts.copy(), *args, None, DT)
@@ -374,3 +376,63 @@ def test_five_leg_switch_drops_the_failed_legs_offsets(robot):
     assert s.gp.failed_leg == 0 and s.mode == "ready"
     foot = kinematics.legs_fk(cfg, q)[0]
     assert np.allclose(foot, s.gp.park, atol=2e-3), (foot, s.gp.park)
+
+
+def test_a_failed_read_at_the_end_of_a_swing_does_not_skip_the_probe(gp):
+    """Found by review: with the read failing on the tick a swing ended, the foot went
+    into stance unprobed, counted as support over a hole, for a whole cycle."""
+    ground = np.zeros(6)
+    ground[0] = -1.0
+    w = World(gp, params(), ground)
+    dropped = False
+    for _ in range(400):
+        u0 = gait.swing_progress(gp, w.gs)[0]
+        du = DT / gp.t_swing
+        if not dropped and 0.0 <= u0 and u0 + du >= 1.0 - 1e-9:
+            dropped = True
+            keep, w.contacts = w.contacts, None       # the read fails exactly then
+            w.tick()
+            w.contacts = keep if w.contacts is None else w.contacts
+        else:
+            w.tick()
+        if w.ts.missing[0]:
+            break
+    assert dropped and w.ts.missing[0]
+    assert not any(r["support"][0] for r in w.log[30:])     # never counted over the hole
+    assert len(w.log) < 1.5 * gp.period / DT                 # found at the first touch-down
+
+
+def test_sitting_down_mid_walk_still_lifts_the_feet(robot):
+    """Found by review: sitting skipped the per-foot cycle bookkeeping, so a foot that
+    lifted off during the finishing steps was held on the ground and dragged."""
+    from hexapod.firmware_py import kinematics
+    cfg = dataclasses.replace(robot, touchdown=dataclasses.replace(robot.touchdown,
+                                                                   enabled=True))
+    s = ctl.init_controller(cfg)
+    imu = ImuSample(t=0.0, accel=np.array([0.0, 0.0, 9.80665]), gyro=np.zeros(3))
+    t, lift = 0.0, np.zeros(6)
+    z0 = None
+    feet = None
+    states = []
+    swinging = np.zeros(6, bool)                      # swung by the gait while sitting
+    for k in range(1400):
+        t += cfg.dt
+        cmd = (Command(mode="arm", t=t) if k == 0 else
+               Command(mode="sit", t=t) if k == 700 else
+               Command(vy=0.1, t=t, ttl=0.5) if k < 700 else None)
+        # a foot touches when it is commanded at (or below) the flat ground
+        touch = np.ones(6, bool) if z0 is None else feet[:, 2] <= z0 + 1e-3
+        smp = ctl.Sample(t=t, imu=dataclasses.replace(imu, t=t), voltage=8.0,
+                         joints=s.params.q_stand.copy(), contacts=touch)
+        s, q, rec = ctl.step(s, smp, cmd, cfg.dt)
+        states.append(rec["state"])
+        feet = kinematics.legs_fk(cfg, q)
+        if rec["state"] == "ready" and z0 is None:
+            z0 = feet[:, 2].copy()
+        if k > 700 and rec["state"] == "sitting" and s.gs.active:
+            lift = np.maximum(lift, feet[:, 2] - z0)
+            swinging |= s.gs.swing
+    assert s.mode == "disarmed" and states[699] == "walking", states[699]
+    assert not set(rec["faults"]) - {"command_timeout"}, rec["faults"]
+    assert swinging.any()
+    assert np.all(lift[swinging] > 0.015), (lift, swinging)       # real lifts, not drags
