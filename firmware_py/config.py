@@ -13,7 +13,7 @@ in ``load_robot_config``; ``parse_robot_config`` works on an in-memory dict.
 """
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
@@ -328,7 +328,8 @@ class LoopConfig:
 
 @dataclass(frozen=True)
 class TouchdownConfig:
-    """Touch-down detection with foot contact sensors (firmware_py/touchdown.py); SI."""
+    """Touch-down detection with foot contact sensors (firmware_py/touchdown.py uses this
+    directly as its parameters); SI."""
     enabled: bool = False
     search_speed: float = 0.1         # m/s, a foot lowered looking for the ground
     max_depth: float = 0.055          # m below the feet on the ground: deeper = no ground
@@ -439,6 +440,10 @@ class RobotConfig:
     def dt(self) -> float:
         """Control period, s."""
         return 1.0 / self.loop_rate_hz
+
+    def with_touchdown(self, **changes: Any) -> "RobotConfig":
+        """This config with ``touchdown`` fields changed (e.g. ``enabled=True``)."""
+        return replace(self, touchdown=replace(self.touchdown, **changes))
 
     @property
     def limits_per_joint(self) -> np.ndarray:

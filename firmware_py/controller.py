@@ -156,7 +156,7 @@ class ControllerParams:
         self.overflow = getattr(cfg.loop, "compensation_overflow", "clip")
         self._boxes: Dict[Any, Tuple[float, float, float, float]] = {}
         self.gp = self.gait_params(cfg.gait.failed_leg)
-        self.tp = touchdown.TouchdownParams.from_config(cfg)
+        self.tp = getattr(cfg, "touchdown", None) or touchdown.TouchdownConfig()
         self.comp_box(self.gp)
 
     def comp_box(self, gp: gait.GaitParams) -> Tuple[float, float, float, float]:
@@ -534,20 +534,13 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
     return s, targets, record
 
 
-def _walking_legs(gp: gait.GaitParams) -> np.ndarray:
-    legs = np.ones(6, bool)
-    if gp.failed_leg >= 0:
-        legs[gp.failed_leg] = False
-    return legs
-
-
 def _touchdown_hold(s: ControllerState, contacts: Optional[np.ndarray], dt: float) -> bool:
     """Pause the gait this tick: a foot is about to end its swing without ground."""
     tp = s.params.tp
     if not tp.enabled:
         return False
     du = dt / max(s.gp.t_swing, 1e-9)
-    return touchdown.plan(tp, s.td, gait.swing_progress(s.gp, s.gs), du, _walking_legs(s.gp),
+    return touchdown.plan(tp, s.td, gait.swing_progress(s.gp, s.gs), du, s.gp.walking_legs,
                           contacts)
 
 
@@ -568,7 +561,7 @@ def _touchdown_frozen(s: ControllerState, feet: np.ndarray) -> np.ndarray:
     if not s.params.tp.enabled:
         return feet
     return touchdown.follow(s.td, feet, gait.swing_progress(s.gp, s.gs), s.gp.neutral[:, 2],
-                            _walking_legs(s.gp))
+                            s.gp.walking_legs)
 
 
 def _touchdown(s: ControllerState, feet: np.ndarray, stance: np.ndarray,
@@ -582,7 +575,7 @@ def _touchdown(s: ControllerState, feet: np.ndarray, stance: np.ndarray,
     neutral = s.gp.neutral
     td = s.td
     out, support = touchdown.update(tp, td, feet, gait.swing_progress(s.gp, s.gs),
-                                    neutral[:, 2], neutral[:, :2], _walking_legs(s.gp),
+                                    neutral[:, 2], neutral[:, :2], s.gp.walking_legs,
                                     contacts, dt, reach_ok=lambda i, p: _leg_reaches(s, i, p))
     latched = s.sup.latched
     if tp.stop_on_missing and td.missing.any() and "foothold" not in latched:

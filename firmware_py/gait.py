@@ -142,6 +142,18 @@ class GaitParams:
         return cached
 
     @property
+    def walking_legs(self) -> np.ndarray:
+        """(6,) bool, the legs that walk: all six, or all but the failed (parked) one."""
+        cached = self.__dict__.get("_walking_legs")
+        if cached is None:
+            cached = np.ones(6, bool)
+            if self.failed_leg >= 0:
+                cached[self.failed_leg] = False
+            cached.flags.writeable = False
+            object.__setattr__(self, "_walking_legs", cached)
+        return cached
+
+    @property
     def swing_fraction(self) -> float:
         return 1.0 - self.duty
 

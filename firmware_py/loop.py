@@ -125,6 +125,14 @@ class RateLoop:
         return st
 
 
+def check_contacts(cfg, hal) -> None:
+    """ValueError if the config uses foot contacts (``touchdown.enabled``) and the HAL has
+    no foot contact sensors (``hal.contacts is None``)."""
+    if cfg.touchdown.enabled and getattr(hal, "contacts", None) is None:
+        raise ValueError("%s: touchdown.enabled is true but this robot has no foot contact "
+                         "sensors: set touchdown.enabled: false" % cfg.source)
+
+
 class HalController:
     """One controller tick through the HAL: read sensors, ``controller.step``, write servos.
 
@@ -178,10 +186,8 @@ class HalController:
         self.readback_interval = float(getattr(cfg.loop, "readback_interval", 0.0))
         self._readback_t: Optional[float] = None
         # foot contacts: read only when the controller uses them
-        self._contacts = getattr(hal, "contacts", None) if cfg.touchdown.enabled else None
-        if cfg.touchdown.enabled and self._contacts is None:
-            raise ValueError("touchdown.enabled is true but this robot has no foot contact "
-                             "sensors (hal.contacts is None): set touchdown.enabled: false")
+        check_contacts(cfg, hal)
+        self._contacts = hal.contacts if cfg.touchdown.enabled else None
 
     def tick(self, now: float, dt: Optional[float] = None) -> Dict[str, Any]:
         hal, s = self.hal, self.state

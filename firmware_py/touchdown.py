@@ -77,49 +77,26 @@ gait's, unchanged.
 
 Pure logic, numbers in and out; ``update`` changes ``TouchdownState`` in place.
 """
-from dataclasses import dataclass
 from typing import Callable, Dict, Optional, Tuple
 
 import numpy as np
 
+from .config import TouchdownConfig
 
-@dataclass(frozen=True)
-class TouchdownParams:
-    enabled: bool = False
-    search_speed: float = 0.1      # m/s, a foot lowered looking for the ground
-    max_depth: float = 0.055       # m below the feet on the ground: deeper = no ground
-    reach: float = 0.04            # m, lowest a foot goes below the stance plane (legs)
-    max_rise: float = 0.03         # m above it: a foot never stands higher (joint range)
-    retreat: float = 0.05          # m, body shift away from a probing / missing foot
-    accept_from: float = 0.5       # swing time u from which a contact is a touch-down
-    level_rate: float = 0.05       # m/s at the feet, removal of the offsets' mean plane
-    stop_on_missing: bool = True   # no ground within reach: stop (True) or walk on (False)
-    level_to_probe: bool = False   # the levelling follows a probing foot too (ridges; unsafe
-                                   # at an edge: the body leans toward the unfelt foothold)
-    fault_ticks: int = 5           # contact reads failing this many ticks in a row: a fault
 
-    @property
-    def max_search_time(self) -> float:
-        """s, a search longer than this ends as ``missing`` (whatever the readings)."""
-        return 2.0 * (self.reach + self.max_depth) / self.search_speed
+# The parameters ``tp`` are the config's ``TouchdownConfig`` (config.py, ``touchdown:``).
 
-    @classmethod
-    def from_config(cls, cfg) -> "TouchdownParams":
-        t = getattr(cfg, "touchdown", None)
-        if t is None:
-            return cls()
-        return cls(enabled=t.enabled, search_speed=t.search_speed, max_depth=t.max_depth,
-                   reach=t.reach, max_rise=t.max_rise, retreat=t.retreat,
-                   accept_from=t.accept_from, level_rate=t.level_rate,
-                   stop_on_missing=t.stop_on_missing, level_to_probe=t.level_to_probe,
-                   fault_ticks=t.fault_ticks)
+
+def max_search_time(tp: TouchdownConfig) -> float:
+    """s, a search longer than this ends as ``missing`` (whatever the readings)."""
+    return 2.0 * (tp.reach + tp.max_depth) / tp.search_speed
 
 
 class TouchdownState:
     """Per-foot offsets and flags (one per controller, updated in place)."""
 
     __slots__ = ("dz", "offset", "shift", "landed", "searching", "missing", "was_swing",
-                 "opened", "stuck", "hold", "last", "search_t", "bad_reads")
+                 "opened", "stuck", "last", "search_t", "bad_reads")
 
     def __init__(self) -> None:
         self.dz = np.zeros(6)                   # m, ground under each foot vs nominal plane
@@ -131,7 +108,6 @@ class TouchdownState:
         self.was_swing = np.zeros(6, bool)      # swinging last tick
         self.opened = np.zeros(6, bool)         # the switch opened since the last lift-off
         self.stuck = np.zeros(6, bool)          # a whole swing without the switch opening
-        self.hold = False                       # a foot searches: pause the gait
         self.last = np.zeros(6)                 # m, last commanded height vs the stance plane
         self.search_t = np.zeros(6)             # s, time into the current search
         self.bad_reads = 0                      # contact reads failed in a row
@@ -161,7 +137,7 @@ def compose(ts: TouchdownState, feet: np.ndarray, swing_u: np.ndarray,
     return out
 
 
-def support_mask(tp: TouchdownParams, ts: TouchdownState, swing_u: np.ndarray,
+def support_mask(tp: TouchdownConfig, ts: TouchdownState, swing_u: np.ndarray,
                  legs: np.ndarray) -> np.ndarray:
     """Feet on the ground: in stance or landed early, not searching, not missing (with
     ``stop_on_missing``; walking on, a missing foot counts, as the plane gait has it)."""
@@ -169,7 +145,7 @@ def support_mask(tp: TouchdownParams, ts: TouchdownState, swing_u: np.ndarray,
     return m & ~ts.missing if tp.stop_on_missing else m
 
 
-def plan(tp: TouchdownParams, ts: TouchdownState, swing_u: np.ndarray, du: float,
+def plan(tp: TouchdownConfig, ts: TouchdownState, swing_u: np.ndarray, du: float,
          legs: np.ndarray, contacts: Optional[np.ndarray]) -> bool:
     """Before the gait step: should the gait pause this tick?
 
@@ -179,10 +155,8 @@ def plan(tp: TouchdownParams, ts: TouchdownState, swing_u: np.ndarray, du: float
     down (in a tripod the next set lifts only when this one has landed).
     """
     if not tp.enabled:
-        ts.hold = False
         return False
     if tp.stop_on_missing and ts.missing.any():   # no ground: frozen, all others down
-        ts.hold = True
         return True
     # (whatever this tick's reading: with a failed read the search just waits -- a foot
     # must never go into stance unprobed)
@@ -191,8 +165,7 @@ def plan(tp: TouchdownParams, ts: TouchdownState, swing_u: np.ndarray, du: float
                 and not ts.searching[i] and swing_u[i] + du >= 1.0 - 1e-9:
             ts.searching[i] = True
             ts.search_t[i] = 0.0
-    ts.hold = bool(ts.searching.any())
-    return ts.hold
+    return bool(ts.searching.any())
 
 
 def _liftoff(ts: TouchdownState, swing_u: np.ndarray, legs: np.ndarray) -> None:
@@ -219,7 +192,6 @@ def follow(ts: TouchdownState, feet: np.ndarray, swing_u: np.ndarray, nominal_z:
 def stop_search(ts: TouchdownState) -> None:
     """End any search where it is (sitting down: no more probing; offsets kept)."""
     ts.searching[:] = False
-    ts.hold = False
 
 
 def clear_missing(ts: TouchdownState) -> None:
@@ -228,10 +200,9 @@ def clear_missing(ts: TouchdownState) -> None:
     ts.missing[:] = False
     ts.searching[:] = False
     ts.stuck[:] = False
-    ts.hold = False
 
 
-def update(tp: TouchdownParams, ts: TouchdownState, feet: np.ndarray, swing_u: np.ndarray,
+def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: np.ndarray,
            nominal_z: np.ndarray, neutral_xy: np.ndarray, legs: np.ndarray,
            contacts: Optional[np.ndarray], dt: float,
            reach_ok: Optional[Callable[[int, np.ndarray], bool]] = None
@@ -250,7 +221,6 @@ def update(tp: TouchdownParams, ts: TouchdownState, feet: np.ndarray, swing_u: n
     The support mask is ``support_mask``.
     """
     if not tp.enabled:
-        ts.hold = False
         return np.array(feet, float), (swing_u < 0.0) & legs
     _liftoff(ts, swing_u, legs)
     if contacts is None:
@@ -258,7 +228,6 @@ def update(tp: TouchdownParams, ts: TouchdownState, feet: np.ndarray, swing_u: n
         # max_search_time); the controller counts bad_reads into a fault
         ts.bad_reads += 1
         _time_searches(tp, ts, dt)
-        ts.hold = bool(ts.searching.any()) or (tp.stop_on_missing and bool(ts.missing.any()))
         out = compose(ts, feet, swing_u, nominal_z, legs)
         ts.last[:] = out[:, 2] - nominal_z
         return out, support_mask(tp, ts, swing_u, legs)
@@ -301,8 +270,7 @@ def update(tp: TouchdownParams, ts: TouchdownState, feet: np.ndarray, swing_u: n
             _search(tp, ts, i, legs, swing_u, feet[i], nominal_z[i], step_v, reach_ok)
     _time_searches(tp, ts, dt)
     stop = tp.stop_on_missing and bool(ts.missing.any())
-    ts.hold = bool(ts.searching.any()) or stop
-    if not stop and tp.level_rate > 0.0 and (tp.level_to_probe or not ts.hold):
+    if not stop and tp.level_rate > 0.0 and (tp.level_to_probe or not ts.searching.any()):
         _level(tp, ts, neutral_xy, legs, dt)
     _lean_away(tp, ts, neutral_xy, legs, swing_u, step_v)
     out = compose(ts, feet, swing_u, nominal_z, legs)
@@ -310,15 +278,15 @@ def update(tp: TouchdownParams, ts: TouchdownState, feet: np.ndarray, swing_u: n
     return out, support_mask(tp, ts, swing_u, legs)
 
 
-def _time_searches(tp: TouchdownParams, ts: TouchdownState, dt: float) -> None:
+def _time_searches(tp: TouchdownConfig, ts: TouchdownState, dt: float) -> None:
     ts.search_t[ts.searching] += dt
-    late = ts.searching & (ts.search_t > tp.max_search_time)
+    late = ts.searching & (ts.search_t > max_search_time(tp))
     if late.any():                                    # no answer in time: treat as no ground
         ts.searching[late] = False
         ts.missing[late] = True
 
 
-def _level(tp: TouchdownParams, ts: TouchdownState, neutral_xy: np.ndarray,
+def _level(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
            legs: np.ndarray, dt: float) -> None:
     """Remove the offsets' best-fit plane (rate limited): the body follows the ground the
     feet stand on -- a probing foot only with ``level_to_probe`` (otherwise the robot
@@ -339,7 +307,7 @@ def _level(tp: TouchdownParams, ts: TouchdownState, neutral_xy: np.ndarray,
         ts.dz[:] = np.clip(ts.dz - step, -tp.reach, tp.max_rise)
 
 
-def _lean_away(tp: TouchdownParams, ts: TouchdownState, neutral_xy: np.ndarray,
+def _lean_away(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
                legs: np.ndarray, swing_u: np.ndarray, step_v: float) -> None:
     """While a foot probes (more the deeper it is) or found nothing, the body shifts up to
     ``retreat`` away from it: the feet on the ground (and in the air) move toward it in
@@ -390,7 +358,7 @@ def _plane_fit(neutral_xy: np.ndarray, fit: np.ndarray) -> np.ndarray:
     return m
 
 
-def _search(tp: TouchdownParams, ts: TouchdownState, i: int, legs: np.ndarray,
+def _search(tp: TouchdownConfig, ts: TouchdownState, i: int, legs: np.ndarray,
             swing_u: np.ndarray, foot: np.ndarray, nominal_z: float, step_v: float,
             reach_ok: Optional[Callable[[int, np.ndarray], bool]]) -> None:
     """Lower searching foot ``i`` by ``step_v``. Where the leg cannot go (``reach`` below

@@ -15,3 +15,10 @@ def test_bench_tick_json(capsys):
 def test_bench_tick_rejects_too_few_ticks(capsys):
     assert cli.main(["bench", "tick", "--ticks", "5"]) == 2
     assert "--ticks" in capsys.readouterr().err
+
+
+def test_bench_tick_with_touchdown_walks_without_faults(capsys):
+    assert cli.main(["bench", "tick", "--ticks", "300", "--touchdown", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["touchdown"] and rep["states"] == {"walking": 300}
+    assert rep["margin_min_mm"] > 0

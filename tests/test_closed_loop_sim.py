@@ -219,10 +219,8 @@ def test_with_foot_contact_sensing_the_robot_stops_at_the_eave(robot):
     finds no roof stops the walk -- fault foothold, gait frozen, the body leaning away
     from the edge -- and the robot stays on the roof, torque on. (Without contact
     sensing it tips over, faults on tilt and sits down hanging over the edge.)"""
-    import dataclasses
     from hexapod.sim_hal import make_terrain
-    cfg = dataclasses.replace(robot, touchdown=dataclasses.replace(robot.touchdown,
-                                                                   enabled=True))
+    cfg = robot.with_touchdown(enabled=True)
     terrain = make_terrain("pitch-2/12")
     from hexapod.firmware_py import kinematics
     sim = SimHal(cfg, terrain=terrain, seed=0, realism=True, initial="standing")

@@ -214,8 +214,6 @@ def test_operator_disarm_switches_torque_off_after_a_service_restart(robot):
 
 
 def test_touchdown_without_contact_sensors_is_a_clear_error(robot):
-    import dataclasses
-    cfg = dataclasses.replace(robot, touchdown=dataclasses.replace(robot.touchdown,
-                                                                   enabled=True))
+    cfg = robot.with_touchdown(enabled=True)
     with pytest.raises(ValueError, match="touchdown.enabled.*no foot contact sensors"):
         loop.HalController(fake_hal(), cfg, lambda t: None)

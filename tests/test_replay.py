@@ -45,9 +45,7 @@ def test_replay_reproduces_the_recording_bit_for_bit(robot, tmp_path):
 def test_replay_with_foot_contacts_is_bit_exact(robot, tmp_path):
     """Touch-down detection on: the contacts are logged and replayed (a foot that finds
     the ground only some ticks makes the gait pause and the offsets move)."""
-    import dataclasses
-    cfg = dataclasses.replace(robot, touchdown=dataclasses.replace(robot.touchdown,
-                                                                   enabled=True))
+    cfg = robot.with_touchdown(enabled=True)
     rng = np.random.default_rng(3)
     path = str(tmp_path / "run.jsonl")
     hc = _record_run(cfg, path, contacts=lambda t: rng.random(6) < 0.7)

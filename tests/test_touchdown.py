@@ -23,7 +23,7 @@ def gp(robot):
 def params(**kw):
     base = dict(enabled=True, level_rate=0.0)     # a rigid body: no levelling unless asked
     base.update(kw)
-    return touchdown.TouchdownParams(**base)
+    return touchdown.TouchdownConfig(**base)
 
 
 class World:
@@ -63,7 +63,7 @@ class World:
 
 
 def test_disabled_is_the_plain_gait(gp):
-    tp = touchdown.TouchdownParams(enabled=False)
+    tp = touchdown.TouchdownConfig(enabled=False)
     ts = touchdown.TouchdownState()
     gs = gait.init_gait(gp)
     for _ in range(200):
@@ -142,7 +142,7 @@ def test_no_ground_stops_the_walk_with_every_other_foot_down(gp):
     ground = np.zeros(6)
     ground[0] = -1.0                                  # over the edge
     w = World(gp, tp, ground).run(400)
-    assert w.ts.missing[0] and w.ts.hold
+    assert w.ts.missing[0] and w.log[-1]["hold"]
     tail = w.log[-50:]
     assert all(r["hold"] for r in tail)
     assert len({r["phase"] for r in tail}) == 1       # frozen
@@ -193,8 +193,7 @@ def test_levelling_removes_the_plane_and_keeps_the_rest(gp):
 
 
 def _walking_driver(robot, contacts_fn, ticks):
-    cfg = dataclasses.replace(robot, touchdown=dataclasses.replace(robot.touchdown,
-                                                                   enabled=True))
+    cfg = robot.with_touchdown(enabled=True)
     s = ctl.init_controller(cfg)
     t = 0.0
     recs = []
@@ -245,8 +244,7 @@ def test_a_search_waiting_on_failed_reads_ends_and_sitting_finishes(robot):
             box["k"] = 10 ** 6 + 1                    # from the first search on: no reads
             return None
         return np.zeros(6, bool) if s.mode == "walking" else np.ones(6, bool)
-    cfg = dataclasses.replace(robot, touchdown=dataclasses.replace(robot.touchdown,
-                                                                   enabled=True))
+    cfg = robot.with_touchdown(enabled=True)
     s = ctl.init_controller(cfg)
     t, states = 0.0, []
     imu = ImuSample(t=0.0, accel=np.array([0.0, 0.0, 9.80665]), gyro=np.zeros(3))
@@ -357,8 +355,7 @@ def test_the_support_mask_does_not_depend_on_a_failed_read(gp):
 def test_five_leg_switch_drops_the_failed_legs_offsets(robot):
     """Found by review: the parked foot kept its old height offset (24 mm low)."""
     from hexapod.firmware_py import kinematics
-    cfg = dataclasses.replace(robot, touchdown=dataclasses.replace(robot.touchdown,
-                                                                   enabled=True))
+    cfg = robot.with_touchdown(enabled=True)
     s = ctl.init_controller(cfg)
     imu = ImuSample(t=0.0, accel=np.array([0.0, 0.0, 9.80665]), gyro=np.zeros(3))
     t = 0.0
@@ -406,8 +403,7 @@ def test_sitting_down_mid_walk_still_lifts_the_feet(robot):
     """Found by review: sitting skipped the per-foot cycle bookkeeping, so a foot that
     lifted off during the finishing steps was held on the ground and dragged."""
     from hexapod.firmware_py import kinematics
-    cfg = dataclasses.replace(robot, touchdown=dataclasses.replace(robot.touchdown,
-                                                                   enabled=True))
+    cfg = robot.with_touchdown(enabled=True)
     s = ctl.init_controller(cfg)
     imu = ImuSample(t=0.0, accel=np.array([0.0, 0.0, 9.80665]), gyro=np.zeros(3))
     t, lift = 0.0, np.zeros(6)

@@ -7,6 +7,10 @@ call only. Inputs are synthetic and deterministic: the robot is armed and
 stood up on a level, still IMU, then walks at 0.1 m/s while the IMU reports a
 constant slope (``--slope-deg``, default 10: the posture controller is active)
 with seeded noise. Target: p99 <= 0.5 ms on the dev machine.
+
+``--touchdown``: with touch-down detection on (``firmware_py/touchdown.py``) on
+flat ground: a foot's contact closes when it was commanded down to the stance
+plane (every touch-down finds the ground after the short probe it takes).
 """
 import argparse
 import json
@@ -21,18 +25,26 @@ def register_tick(bsub: "argparse._SubParsersAction") -> None:
                    help="IMU-reported body pitch while walking (default 10)")
     t.add_argument("--controller", choices=("fuzzy", "baseline", "off"), default=None)
     t.add_argument("--swing", choices=("bezier", "semicircle"), default=None)
+    t.add_argument("--touchdown", action="store_true",
+                   help="with touch-down detection and synthetic foot contacts")
     t.add_argument("--json", action="store_true", help="JSON output")
     t.set_defaults(func=run_tick)
 
 
 def measure(cfg, ticks: int = 20000, slope_deg: float = 10.0, controller=None, swing=None,
-            progress=None) -> dict:
+            progress=None, touchdown: bool = False) -> dict:
     import numpy as np
     from hexapod.firmware_py import controller as ctl
     from hexapod.firmware_py.commands import Command
     from hexapod.hal.types import ImuSample
     g = 9.80665
     rng = np.random.default_rng(0)
+    if touchdown:
+        cfg = cfg.with_touchdown(enabled=True)
+
+    def contacts(s):
+        # flat ground: a foot touches when last commanded at (or below) the stance plane
+        return s.td.last <= 0.5e-3 if touchdown else None
     s = ctl.init_controller(cfg, controller=controller, swing=swing)
     dt = cfg.dt
     t = 0.0
@@ -40,8 +52,8 @@ def measure(cfg, ticks: int = 20000, slope_deg: float = 10.0, controller=None, s
     for _ in range(int(60.0 / dt)):            # arm and stand up (bounded)
         t += dt
         level = ImuSample(t=t, accel=np.array([0.0, 0.0, g]), gyro=np.zeros(3))
-        s, _, rec = ctl.step(s, ctl.Sample(t=t, imu=level, voltage=8.0, joints=s.params.q_sit),
-                             cmd, dt)
+        s, _, rec = ctl.step(s, ctl.Sample(t=t, imu=level, voltage=8.0, joints=s.params.q_sit,
+                                           contacts=contacts(s)), cmd, dt)
         if rec["state"] == "ready":
             break
     else:
@@ -59,7 +71,7 @@ def measure(cfg, ticks: int = 20000, slope_deg: float = 10.0, controller=None, s
     margin_min = math.inf
     for k in range(ticks):
         t += dt
-        smp = ctl.Sample(t=t, imu=samples[k], voltage=8.0)
+        smp = ctl.Sample(t=t, imu=samples[k], voltage=8.0, contacts=contacts(s))
         walk = Command(vy=0.1, t=t)          # a live source: a fresh command every tick
         c0 = perf()
         s, q, rec = ctl.step(s, smp, walk, dt)
@@ -73,6 +85,7 @@ def measure(cfg, ticks: int = 20000, slope_deg: float = 10.0, controller=None, s
         "benchmark": "controller step (attitude + supervisor + gait + margin + posture + IK)",
         "ticks": ticks, "slope_deg": slope_deg,
         "controller": s.params.pp.controller, "swing": s.gp.swing, "gait": s.gp.kind,
+        "touchdown": bool(touchdown),
         "median_us": round(float(np.median(us)), 2),
         "p99_us": round(float(np.percentile(us, 99)), 2),
         "p999_us": round(float(np.percentile(us, 99.9)), 2),
@@ -91,7 +104,8 @@ def run_tick(args: argparse.Namespace) -> int:
         print("hexapod bench tick: --ticks must be >= 100, got %d" % args.ticks, file=sys.stderr)
         return 2
     prog = None if args.json else (lambda k: print("  %d ticks ..." % k, file=sys.stderr))
-    rep = measure(cfg, args.ticks, args.slope_deg, args.controller, args.swing, prog)
+    rep = measure(cfg, args.ticks, args.slope_deg, args.controller, args.swing, prog,
+                  touchdown=args.touchdown)
     if args.json:
         print(json.dumps(rep, indent=2))
     else:

@@ -113,10 +113,11 @@ def run(args: argparse.Namespace) -> int:
                                 safe_pose=None)
     except HalError as exc:
         raise CommandError("cannot open the robot: %s" % exc)
-    if cfg.touchdown.enabled and hal.contacts is None:
+    try:
+        floop.check_contacts(cfg, hal)
+    except ValueError as exc:
         hal.close()
-        raise CommandError("%s: touchdown.enabled is true but this robot has no foot contact "
-                           "sensors: set touchdown.enabled: false" % cfg.source)
+        raise CommandError(str(exc))
     try:
         rx = CommandReceiver(hal.clock, args.listen[0], args.listen[1])
     except OSError as exc:

@@ -317,9 +317,7 @@ def transitions(cfg, trials: int = 10, terrains: Sequence[str] = TRANSITIONS,
         raise ValueError("footholds: expected %s, got %r" % (" or ".join(FOOTHOLDS), footholds))
     run = runner or _default_runner()
     if footholds == "contact":
-        import dataclasses
-        cfg = dataclasses.replace(cfg, touchdown=dataclasses.replace(cfg.touchdown,
-                                                                     enabled=True))
+        cfg = cfg.with_touchdown(enabled=True)
     elif footholds != "plane":
         run = _oracle_runner(run, "plane" if footholds == "oracle-slope" else "residual")
     cases = []
