@@ -235,8 +235,36 @@ touchdown:
   level_to_probe: false   # true: ... including a foot still probing (it leans toward an unfelt
                           # foothold; ridges crossed in the sim: 12 vs 9 of 20 on the old model,
                           # 3 vs 15 of 20 on the new defaults: docs/results.md)
+  range_margin_mm: 5      # with the ground model the levelling sets the body height so the offsets left (a
+                          # crease under the body) stay this far inside -reach..max_rise
   on_missing: stop        # stop | continue: walk on with a foot that found no ground
   fault_ticks: 5          # contact reads failing this many ticks in a row: fault "contacts"
+
+# The ground model (firmware_py/ground_model.py): planar facets of the ground the feet
+# have felt, in a world frame kept by leg odometry; a swing flies to the ground the model
+# expects at its touch-down point, and only surprises need a touch-down search. Needs
+# touchdown.enabled (foot contact sensors): the Muto as shipped has none, so it is off and
+# every foot lands on the gait's plane (hexapod experiment transitions --footholds model).
+ground_model:
+  enabled: false
+  facet_tol_mm: 8         # a touch-down this close to a facet's plane belongs to it; further
+                          # from every facet it starts a new one (a crease or step, felt)
+  replace_radius_mm: 30   # a touch-down replaces older points of other facets this close in
+                          # plan (a wrong contact is overwritten by the next one there)
+  blend_band_mm: 60       # between two facets (nearest points within this of each other) a
+                          # crease's shape decides: the lower plane at a ridge, the higher at
+                          # a valley; planes that do not cross there are a step
+  prior_weight: 0.1       # a new facet's slope prior (its parent's slope) weighs like 0.1
+                          # points 0.1 m from the centroid (one or two points fix no slope)
+  memory: 48              # touch-down points kept (8 gait cycles of 6 feet) ...
+  forget_distance_m: 0.8  # ... and only within this of the body
+  gap_s: 0.1              # not on its feet this long (sat down, disarmed): start afresh
+  level_rate_mps: 0.1     # the body follows the mean plane of the ground under and ahead of
+                          # the feet this fast (touchdown.level_rate_mps without the model)
+  rise_until: 0.4         # a swing to higher ground is there by this fraction of the swing
+  drop_from: 0.5          # a swing to lower ground goes down only from this fraction on (it
+                          # clears the crest it steps over)
+  swing_rate_mps: 0.3     # a swing's height follows a changed expectation at most this fast
 
 # The simulator's model of what no data sheet settles (sim_hal/ only; the robot never reads
 # it). Every default is argued in docs/simulation.md "Fidelity parameters";

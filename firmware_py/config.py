@@ -292,7 +292,27 @@ class TouchdownConfig:
     stop_on_missing: bool = setting("on_missing", Str(("stop", "continue")), "stop",
                                     build=lambda v: v == "stop")
     level_to_probe: bool = setting("level_to_probe", Bool(), False)
+    range_margin: float = setting("range_margin_mm", Num(lo=0, hi=50), 5.0, scale=MM)
     fault_ticks: int = setting("fault_ticks", Int(lo=1, hi=100000), 5)
+
+
+@dataclass(frozen=True)
+class GroundModelConfig:
+    """The ground model (firmware_py/ground_model.py): facets of felt ground that tell the
+    feet where to land; needs ``touchdown.enabled`` (foot contact sensors). SI. The
+    section is optional: absent = disabled (every foot on the plane, as the paper)."""
+    enabled: bool = setting("enabled", Bool(), False)
+    facet_tol: float = setting("facet_tol_mm", Num(gt=0, hi=50), 8.0, scale=MM)
+    replace_radius: float = setting("replace_radius_mm", Num(lo=0, hi=200), 30.0, scale=MM)
+    blend_band: float = setting("blend_band_mm", Num(lo=0, hi=500), 60.0, scale=MM)
+    prior_weight: float = setting("prior_weight", Num(gt=0, hi=100), 0.1)
+    memory: int = setting("memory", Int(lo=6, hi=1000), 48)
+    forget_distance: float = setting("forget_distance_m", Num(gt=0, hi=10), 0.8)
+    gap: float = setting("gap_s", Num(gt=0, hi=10), 0.1)
+    level_rate: float = setting("level_rate_mps", Num(lo=0, hi=1), 0.1)
+    rise_until: float = setting("rise_until", Num(lo=0, hi=1), 0.4)
+    drop_from: float = setting("drop_from", Num(lo=0, lt=1), 0.5)
+    swing_rate: float = setting("swing_rate_mps", Num(gt=0, hi=2), 0.3)
 
 
 @dataclass(frozen=True)
@@ -529,6 +549,7 @@ class RobotConfig:
     loop: LoopConfig
     supervisor: SupervisorConfig
     touchdown: TouchdownConfig
+    ground_model: GroundModelConfig
     foot_sensors: FootSensorsConfig
     sim: SimConfig
 
@@ -568,6 +589,10 @@ class RobotConfig:
         """This config with ``touchdown`` fields changed (e.g. ``enabled=True``)."""
         return replace(self, touchdown=replace(self.touchdown, **changes))
 
+    def with_ground_model(self, **changes: Any) -> "RobotConfig":
+        """This config with ``ground_model`` fields changed (e.g. ``enabled=True``)."""
+        return replace(self, ground_model=replace(self.ground_model, **changes))
+
     def with_sim(self, **changes: Any) -> "RobotConfig":
         """This config with ``sim`` fields changed (SI units, e.g. ``bus_latency=0.02``)."""
         return replace(self, sim=replace(self.sim, **changes))
@@ -585,7 +610,8 @@ SECTIONS = {"geometry": Geometry, "servos": ServoConfig, "imu": ImuConfig, "mass
             "loop": LoopConfig, "gait": GaitConfig, "posture": PostureConfig,
             "attitude": AttitudeConfig, "supervisor": SupervisorConfig}
 #: optional sections: absent = every key at its default
-OPTIONAL_SECTIONS = {"touchdown": TouchdownConfig, "foot_sensors": FootSensorsConfig,
+OPTIONAL_SECTIONS = {"touchdown": TouchdownConfig, "ground_model": GroundModelConfig,
+                     "foot_sensors": FootSensorsConfig,
                      "sim": SimConfig}
 #: hardware.<key> -> section dataclass
 HARDWARE_SECTIONS = {"board": BoardConfig, "imu": ImuHardwareConfig}
@@ -708,6 +734,16 @@ def _cross_checks(d: Dict[str, Any], errors: List[str]) -> None:
     _check_supervisor(d, errors)
     _check_gait_posture(d, errors)
     _check_foot_sensors(d.get("foot_sensors"), errors)
+    _check_ground_model(d, errors)
+
+
+def _check_ground_model(d: Dict[str, Any], errors: List[str]) -> None:
+    """The ground model learns from touch-downs: it needs foot contact sensing."""
+    gm, td = d.get("ground_model") or {}, d.get("touchdown") or {}
+    if gm.get("enabled") and not td.get("enabled"):
+        errors.append("ground_model.enabled: the ground model learns from touch-downs and "
+                      "needs touchdown.enabled (foot contact sensors); without them every "
+                      "foot lands on the gait's plane")
 
 
 def _check_foot_sensors(fs: Any, errors: List[str]) -> None:

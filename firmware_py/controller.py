@@ -49,7 +49,7 @@ from typing import Any, NamedTuple, Optional, Tuple
 import numpy as np
 
 from . import attitude, body_pose, footholds, gait, kinematics, modes, posture, supervisor
-from . import touchdown
+from . import ground_model, touchdown
 from .commands import Command
 from .estimate import Estimate, estimate
 from .fuzzy import FuzzyGainScheduler
@@ -173,7 +173,7 @@ class ControllerState:
         self.gp = p.gp
         self.gs = gait.init_gait(p.gp)
         self.td = touchdown.TouchdownState()     # foothold height offsets (touchdown.py)
-        self.footholds = footholds.PLANE if source is None else source
+        self.footholds = _default_source(p.cfg) if source is None else source
         self.source_dz: Optional[np.ndarray] = None   # the source's last heights applied
         self.heading_ref: Optional[float] = None
         self.post = posture.init_posture()
@@ -199,6 +199,14 @@ class ControllerState:
                 v = v.copy()
             setattr(c, k, v)
         return c
+
+
+def _default_source(cfg) -> footholds.FootholdSource:
+    """The config's foothold source: the ground model where it is enabled (it needs
+    foot contact sensors), else the plane gait."""
+    if cfg.ground_model.enabled:
+        return ground_model.GroundFootholds(cfg.ground_model)
+    return footholds.PLANE
 
 
 def init_controller(cfg, controller: Optional[str] = None, swing: Optional[str] = None,

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, NamedTuple, Optional, Tuple
 
 import numpy as np
 
-from . import gait, kinematics, touchdown
+from . import attitude, gait, kinematics, touchdown
 from .body_pose import BodyPose
 
 if TYPE_CHECKING:     # annotations only: the controller imports this module
@@ -39,6 +39,20 @@ class FootholdQuery(NamedTuple):
     pose: BodyPose            # the body pose applied last tick
     pivot: np.ndarray         # (3,) posture pivot, nominal body frame
     dt: float                 # s, the gait step's dt
+    landing: np.ndarray       # (6, 3) where each swing ends (gait.touchdown_points)
+    rotation: np.ndarray      # (3, 3) body -> world, the attitude estimate (eq. 10)
+
+
+class FootholdObservation(NamedTuple):
+    """What a foothold source is shown after touch-down (``observe``)."""
+    t: float                  # s, controller time
+    feet: np.ndarray          # (6, 3) the feet as commanded (all offsets), nominal body frame
+    support: np.ndarray       # (6,) bool, feet on the ground (touchdown.support_mask)
+    stance: np.ndarray        # (6,) bool, the gait's stance legs (a foot no longer moving)
+    landed: np.ndarray        # (6,) bool, feet that found the ground since their lift-off
+    pose: BodyPose            # the body pose applied last tick
+    pivot: np.ndarray         # (3,) posture pivot
+    rotation: np.ndarray      # (3, 3) body -> world
 
 
 class FootholdSource:
@@ -51,9 +65,16 @@ class FootholdSource:
     """
 
     name = "plane"
+    #: False: ``heights`` are offsets added to the gait's feet (the oracle); True: they
+    #: are where the ground is expected, and with touch-down on the swings fly there
+    #: and the contacts confirm it (the ground model, ``touchdown.update(expect=...)``)
+    expects = False
 
     def heights(self, query: FootholdQuery) -> Optional[np.ndarray]:
         return None
+
+    def observe(self, observation: FootholdObservation) -> None:
+        """The feet after touch-down (evidence for a source that learns); default none."""
 
     def copy(self) -> "FootholdSource":
         return self
@@ -73,7 +94,7 @@ def gait_step(s: "ControllerState", vx: float, vy: float, wz: float,
     src = s.footholds
     if src is PLANE:
         return feet, stance
-    dz = src.heights(FootholdQuery(feet, stance, s.gp, s.pose, s.pivot, dt))
+    dz = src.heights(_query(s, feet, stance, dt))
     if dz is not None:
         dz = np.asarray(dz, float)
         if dz.shape != (6,) or not np.isfinite(dz).all():
@@ -124,6 +145,11 @@ def _leg_reaches(s: "ControllerState", leg: int, foot: np.ndarray) -> bool:
     return True
 
 
+def _swing_shape(s: "ControllerState") -> Tuple[float, float, float]:
+    gm = s.params.cfg.ground_model
+    return gm.rise_until, gm.drop_from, gm.swing_rate
+
+
 def touchdown_frozen(s: "ControllerState", feet: np.ndarray) -> np.ndarray:
     """The feet with the current foothold offsets, nothing updated (sitting, five-leg)."""
     if not s.params.cfg.touchdown.enabled:
@@ -133,7 +159,8 @@ def touchdown_frozen(s: "ControllerState", feet: np.ndarray) -> np.ndarray:
 
 
 def touchdown_place(s: "ControllerState", feet: np.ndarray, stance: np.ndarray,
-                    contacts: Optional[np.ndarray], dt: float) -> Tuple[np.ndarray, np.ndarray]:
+                    contacts: Optional[np.ndarray], dt: float,
+                    expect: Optional[np.ndarray] = None) -> Tuple[np.ndarray, np.ndarray]:
     """The gait's feet with the foothold offsets and the feet really on the ground
     (``touchdown.py``); latches ``foothold`` (a foot found no ground) and ``contacts``
     (the sensor reads fail, or a switch never opens)."""
@@ -144,7 +171,10 @@ def touchdown_place(s: "ControllerState", feet: np.ndarray, stance: np.ndarray,
     out, support = touchdown.update(tp, td, feet, gait.swing_progress(s.gp, s.gs),
                                     gait.touchdown_heights(s.gp), s.gp.neutral[:, :2],
                                     s.gp.walking_legs, contacts, dt,
-                                    reach_ok=lambda i, f: _leg_reaches(s, i, f))
+                                    reach_ok=lambda i, f: _leg_reaches(s, i, f),
+                                    expect=expect, swing_shape=_swing_shape(s),
+                                    level_rate=None if expect is None
+                                    else s.params.cfg.ground_model.level_rate)
     latched = s.sup.latched
     if tp.stop_on_missing and td.missing.any() and "foothold" not in latched:
         s.sup.latch("foothold", "no ground under foot %s within %.0f mm below the others"
@@ -161,13 +191,38 @@ def touchdown_place(s: "ControllerState", feet: np.ndarray, stance: np.ndarray,
     return out, support
 
 
+def _query(s: "ControllerState", feet: np.ndarray, stance: np.ndarray,
+           dt: float) -> FootholdQuery:
+    gs = s.gs
+    return FootholdQuery(feet, stance, s.gp, s.pose, s.pivot, dt,
+                         gait.touchdown_points(s.gp, gs.vx, gs.vy, gs.wz),
+                         attitude.rotation(s.att))
+
+
 def walk(s: "ControllerState", vx: float, vy: float, wz: float, contacts: Optional[np.ndarray],
          dt: float) -> Tuple[np.ndarray, np.ndarray]:
     """Walking / standing footholds: the gait (paused while a foot searches), the foothold
-    source's heights, then touch-down."""
+    source's heights, then touch-down. A source that ``expects`` (the ground model)
+    with touch-down on: its heights are where each swing flies to, and the source is
+    shown the feet after touch-down (odometry, evidence)."""
     if not s.params.cfg.touchdown.enabled:
         return gait_step(s, vx, vy, wz, dt)
     # a foot searching for the ground pauses the gait (touchdown.py)
     hold = touchdown_hold(s, contacts, dt)
-    feet, stance = gait_step(s, vx, vy, wz, 0.0 if hold else dt)
-    return touchdown_place(s, feet, stance, contacts, dt)
+    src = s.footholds
+    if not src.expects:
+        feet, stance = gait_step(s, vx, vy, wz, 0.0 if hold else dt)
+        return touchdown_place(s, feet, stance, contacts, dt)
+    feet, stance = gait.step(s.gp, s.gs, vx, vy, wz, 0.0 if hold else dt)
+    q = _query(s, feet, stance, dt)
+    expect = src.heights(q)
+    if expect is not None:
+        expect = np.asarray(expect, float)
+        if expect.shape != (6,) or not np.isfinite(expect).all():
+            s.sup.latch("footholds", "foothold source %r expected the ground at %r "
+                                     "(expected 6 finite values): not used" % (src.name, expect))
+            expect = None
+    out, support = touchdown_place(s, feet, stance, contacts, dt, expect)
+    src.observe(FootholdObservation(s.t, out, support, stance, s.td.landed.copy(), s.pose,
+                                    s.pivot, q.rotation))
+    return out, support

@@ -45,7 +45,11 @@ the foot last found it.
   probing foot itself keeps its x/y (moving it would take it out of reach).
 * Levelling: the best-fit plane ``a + b x + c y`` of the offsets of the feet
   on the ground (not a missing one) over their neutral footholds is removed
-  at ``level_rate`` (m/s at the feet); while a foot probes the robot holds
+  at ``level_rate`` (m/s at the feet); with a ground model (``expect``) the fit
+  counts a swinging foot where it is expected to land and the plane's height is
+  adjusted so that what remains (a crease under the body) stays inside every
+  leg's range (``range_margin``: the stance height adapts to the terrain,
+  ``_centre``); while a foot probes the robot holds
   still (no levelling), unless ``level_to_probe``, which also fits the
   probing foot (needed to reach beyond a ridge crest; it leans the body
   toward an edge, docs/results.md). Removing a
@@ -96,7 +100,7 @@ class TouchdownState:
     """Per-foot offsets and flags (one per controller, updated in place)."""
 
     __slots__ = ("dz", "offset", "shift", "landed", "searching", "missing", "was_swing",
-                 "opened", "stuck", "last", "search_t", "bad_reads")
+                 "opened", "stuck", "last", "search_t", "bad_reads", "lift", "short", "expect")
 
     def __init__(self) -> None:
         self.dz = np.zeros(6)                   # m, ground under each foot vs nominal plane
@@ -111,6 +115,9 @@ class TouchdownState:
         self.last = np.zeros(6)                 # m, last commanded height vs the stance plane
         self.search_t = np.zeros(6)             # s, time into the current search
         self.bad_reads = 0                      # contact reads failed in a row
+        self.lift = np.zeros(6)                 # m, dz of each foot at its last lift-off
+        self.short = np.zeros(6, bool)          # the ground model puts its ground beyond reach
+        self.expect = np.full(6, np.nan)        # m, the foothold source's last expectation
 
     def copy(self) -> "TouchdownState":
         c = TouchdownState()
@@ -141,7 +148,7 @@ def support_mask(tp: TouchdownConfig, ts: TouchdownState, swing_u: np.ndarray,
                  legs: np.ndarray) -> np.ndarray:
     """Feet on the ground: in stance or landed early, not searching, not missing (with
     ``stop_on_missing``; walking on, a missing foot counts, as the plane gait has it)."""
-    m = ((swing_u < 0.0) | ts.landed) & legs & ~ts.searching
+    m = ((swing_u < 0.0) | ts.landed) & legs & ~ts.searching & ~(ts.short & ~ts.landed)
     return m & ~ts.missing if tp.stop_on_missing else m
 
 
@@ -162,7 +169,13 @@ def plan(tp: TouchdownConfig, ts: TouchdownState, swing_u: np.ndarray, du: float
     # must never go into stance unprobed)
     for i in range(6):
         if legs[i] and swing_u[i] >= 0.0 and not ts.landed[i] and not ts.missing[i] \
-                and not ts.searching[i] and swing_u[i] + du >= 1.0 - 1e-9:
+                and not ts.searching[i] and not ts.short[i] and swing_u[i] + du >= 1.0 - 1e-9:
+            if ts.expect[i] < -(tp.reach + tp.range_margin):
+                # the ground model knows the ground there and that it is out of this
+                # leg's reach (the bottom of a valley under the middle legs): the foot
+                # waits at its reach, no support, no search, no stop (it is no edge)
+                ts.short[i] = True
+                continue
             ts.searching[i] = True
             ts.search_t[i] = 0.0
     return bool(ts.searching.any())
@@ -174,6 +187,8 @@ def _liftoff(ts: TouchdownState, swing_u: np.ndarray, legs: np.ndarray) -> None:
     swinging = (swing_u >= 0.0) & legs
     new = swinging & ~ts.was_swing
     ts.landed[new] = ts.searching[new] = ts.missing[new] = ts.opened[new] = False
+    ts.short[new] = False
+    ts.lift[new] = ts.dz[new]
     ts.searching[~swinging] = False
     ts.was_swing[:] = swinging
 
@@ -205,8 +220,10 @@ def clear_missing(ts: TouchdownState) -> None:
 def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: np.ndarray,
            nominal_z: np.ndarray, neutral_xy: np.ndarray, legs: np.ndarray,
            contacts: Optional[np.ndarray], dt: float,
-           reach_ok: Optional[Callable[[int, np.ndarray], bool]] = None
-           ) -> Tuple[np.ndarray, np.ndarray]:
+           reach_ok: Optional[Callable[[int, np.ndarray], bool]] = None,
+           expect: Optional[np.ndarray] = None,
+           swing_shape: Tuple[float, float, float] = (0.4, 0.5, 0.3),
+           level_rate: Optional[float] = None) -> Tuple[np.ndarray, np.ndarray]:
     """After the gait step. Returns (feet (6, 3) with the offsets, support mask (6,)).
 
     feet       -- the gait's feet this tick (nominal body frame, m)
@@ -218,11 +235,21 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
     reach_ok   -- ``f(leg, foot_xyz)``: can the leg put its foot there (the controller's
                   IK with the current body pose)? A probing foot never goes where it
                   cannot: there the body is lowered instead. None: ``reach`` only.
+    expect     -- (6,) where a foothold source expects the ground under each foot's
+                  touch-down point (the ground model), or None: a swing then flies to
+                  the height it left from. A swing goes from its lift-off offset to
+                  ``expect`` (clipped to -reach..max_rise) along
+                  ``swing_offset`` with ``swing_shape`` = (rise_until,
+                  drop_from, the most it moves, m/s); contacts and searches work
+                  as without it.
+    level_rate -- m/s, the levelling rate (None: ``tp.level_rate``; the ground model,
+                  which knows the ground ahead, levels faster)
     The support mask is ``support_mask``.
     """
     if not tp.enabled:
         return np.array(feet, float), (swing_u < 0.0) & legs
     _liftoff(ts, swing_u, legs)
+    ts.expect[:] = np.nan if expect is None else expect
     if contacts is None:
         # a failed read: nothing is learned, a search in progress waits (bounded by
         # max_search_time); the controller counts bad_reads into a fault
@@ -244,8 +271,8 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
             # NOT lowered after the ground: a foot unloads when the body starts to tip,
             # and extending it then pushes the body over further (tried: it tipped the
             # robot off the eave, docs/results.md).
-            if c[i] and ts.missing[i]:                 # it has ground again (set down)
-                ts.missing[i] = False
+            if c[i] and (ts.missing[i] or ts.short[i]):   # it has ground again (set down)
+                ts.missing[i] = ts.short[i] = False
                 ts.landed[i] = True
             continue
         if not c[i]:
@@ -268,14 +295,37 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
             ts.landed[i] = True
         elif ts.searching[i]:
             _search(tp, ts, i, legs, swing_u, feet[i], nominal_z[i], step_v, reach_ok)
+        elif expect is not None:
+            target = min(max(float(expect[i]), -tp.reach), tp.max_rise)
+            want = swing_offset(float(ts.lift[i]), target, float(u), swing_shape[0],
+                                swing_shape[1])
+            step = swing_shape[2] * dt                # an expectation that jumps (the
+            dz[i] += min(step, max(-step, want - dz[i]))    # model learnt): no jump
     _time_searches(tp, ts, dt)
     stop = tp.stop_on_missing and bool(ts.missing.any())
-    if not stop and tp.level_rate > 0.0 and (tp.level_to_probe or not ts.searching.any()):
-        _level(tp, ts, neutral_xy, legs, dt)
+    rate = tp.level_rate if level_rate is None else level_rate
+    if not stop and rate > 0.0 and (tp.level_to_probe or not ts.searching.any()):
+        _level(tp, ts, neutral_xy, legs, rate * dt, None if expect is None else
+               np.where((swing_u >= 0.0) & ~ts.landed & ~ts.searching, expect, ts.dz))
     _lean_away(tp, ts, neutral_xy, legs, swing_u, step_v)
     out = compose(ts, feet, swing_u, nominal_z, legs)
     ts.last[:] = out[:, 2] - nominal_z
     return out, support_mask(tp, ts, swing_u, legs)
+
+
+def swing_offset(lift: float, expect: float, u: float, rise_until: float,
+                 drop_from: float) -> float:
+    """Height offset of a swinging foot at swing progress ``u`` that leaves at ``lift``
+    and lands at ``expect``: it rises to higher ground early (by ``rise_until``: the
+    foot clears the step or the valley's rising face ahead of it) and goes down to
+    lower ground late (from ``drop_from``: it clears the crest it steps over), with a
+    smoothstep in between. Pure, scalar."""
+    if expect >= lift:
+        s = min(1.0, u / rise_until) if rise_until > 0.0 else 1.0
+    else:
+        s = max(0.0, (u - drop_from) / (1.0 - drop_from)) if drop_from < 1.0 else 0.0
+    s = s * s * (3.0 - 2.0 * s)
+    return lift + (expect - lift) * s
 
 
 def _time_searches(tp: TouchdownConfig, ts: TouchdownState, dt: float) -> None:
@@ -287,24 +337,52 @@ def _time_searches(tp: TouchdownConfig, ts: TouchdownState, dt: float) -> None:
 
 
 def _level(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
-           legs: np.ndarray, dt: float) -> None:
+           legs: np.ndarray, step_max: float, ground: Optional[np.ndarray] = None) -> None:
     """Remove the offsets' best-fit plane (rate limited): the body follows the ground the
     feet stand on -- a probing foot only with ``level_to_probe`` (otherwise the robot
     holds still while a foot probes), never a missing one (the body would lean over the
-    edge)."""
-    fit = legs & ~ts.missing
+    edge); at most ``step_max`` (m) per call at any foot. ``ground``: the offsets to fit instead of ``dz`` (with a ground model: a
+    swinging foot counts where it is expected to land, so the body turns to the ground
+    ahead while the foot is still in the air)."""
+    fit = legs & ~ts.missing & ~ts.short
     if not tp.level_to_probe:
         fit &= ~ts.searching
     if fit.sum() < 3:
         return
-    coef = _plane_fit(neutral_xy, fit) @ ts.dz[fit]
+    g = ts.dz if ground is None else ground
+    coef = _plane_fit(neutral_xy, fit) @ g[fit]
     plane = coef[0] + neutral_xy @ coef[1:]
+    if ground is not None:
+        # the ground ahead is known: set the body height for it (touch-down alone knows
+        # only the feet that landed, and it lowers the body for a probing foot itself)
+        plane[fit] += _centre(tp, g[fit] - plane[fit])
     worst = float(np.abs(plane[fit]).max())
     if worst > 0.0:
-        k = min(1.0, tp.level_rate * dt / worst)
+        k = min(1.0, step_max / worst)
         step = k * plane
         step[~legs] = 0.0
         ts.dz[:] = np.clip(ts.dz - step, -tp.reach, tp.max_rise)
+        ts.lift -= step                               # (the same body frame for the swings)
+
+
+def _centre(tp: TouchdownConfig, residual: np.ndarray) -> float:
+    """Body height that keeps every leg inside its range: the offsets left after the
+    plane fit (``residual``, the ground's non-planar part: a crease under the body)
+    must lie in -reach..max_rise with ``range_margin`` to spare. The best-fit plane puts
+    their mean at zero; at a ridge under the middle legs that is +40 / -20 mm for a
+    range of -40..+30. Returns the extra offset to remove (m, + lowers the feet, i.e.
+    raises the body): none while the residuals fit, the least that makes them fit
+    otherwise, the middle of the range when nothing fits."""
+    lo_lim, hi_lim = -tp.reach + tp.range_margin, tp.max_rise - tp.range_margin
+    lo, hi = float(residual.min()), float(residual.max())
+    over, under = hi - hi_lim, lo_lim - lo
+    if over > 0.0 and under > 0.0:
+        return 0.5 * (hi + lo) - 0.5 * (hi_lim + lo_lim)
+    if over > 0.0:
+        return min(over, max(0.0, lo - lo_lim))
+    if under > 0.0:
+        return -min(under, max(0.0, hi_lim - hi))
+    return 0.0
 
 
 def _lean_away(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,

@@ -253,3 +253,76 @@ def test_with_foot_contact_sensing_the_robot_stops_at_the_eave(robot):
     # the probing foot never went where its leg cannot (review: IK-clamped targets
     # jumped 5-15 mm per tick there); a plain walk moves a foot <= ~3 mm per tick
     assert max(steps) < 0.005, max(steps)
+
+
+
+def test_with_the_ground_model_the_robot_stops_at_the_eave(robot):
+    """The eave stop with the ground model on (issue 10), on the simulator's defaults:
+    walking backward down a 2/12 roof toward the eave, the model predicts the roof
+    plane going on; the first foot that finds nothing there is a surprise, searched
+    for and ``missing``: the walk stops (fault ``foothold``), all other feet on the
+    roof, torque on."""
+    from hexapod.sim_hal import make_terrain
+    cfg = robot.with_touchdown(enabled=True).with_ground_model(enabled=True)
+    terrain = make_terrain("pitch-2/12")
+    from hexapod.firmware_py import kinematics
+    sim = SimHal(cfg, terrain=terrain, seed=0, realism=True, initial="standing")
+    recs, steps = [], []
+    hc = loop.HalController(sim.hal, cfg, lambda t: Command(vy=-0.1))
+    prev = [None]
+
+    def tick(now, dt):
+        recs.append(hc.tick(now, dt))
+        feet = kinematics.legs_fk(cfg, hc.last_targets)
+        if prev[0] is not None and recs[-1].state == "walking":
+            steps.append(np.abs(feet - prev[0]).max())
+        prev[0] = feet
+        return not sim.truth.fallen()
+    loop.RateLoop(sim.hal.clock, cfg.dt).run(tick, max_ticks=int(14.0 / cfg.dt))
+    faults = set().union(*(r.faults for r in recs))
+    assert "foothold" in faults and not {"tilt", "tilt_high"} & faults, faults
+    assert not sim.truth.fallen() and recs[-1].torque
+    feet = sim.truth.foot_positions()
+    assert sim.truth.body_position()[1] > 0.0                # the body is above the roof
+    assert (feet[:, 1] > 0.0).sum() >= 4                     # most feet still on it
+    assert np.abs(sim.truth.body_angles()[:2]).max() < cfg.supervisor.tilt_crouch  # rad
+    assert len({r.phase for r in recs[-100:]}) == 1      # frozen, not stepping on
+    # the probing foot never went where its leg cannot (review: IK-clamped targets
+    # jumped 5-15 mm per tick there); a plain walk moves a foot <= ~3 mm per tick
+    assert max(steps) < 0.005, max(steps)
+
+
+def _model_walk(robot, terrain, seed=0):
+    from hexapod.tools import sim_runs
+    cfg = robot.with_touchdown(enabled=True).with_ground_model(enabled=True)
+    made = []
+
+    def source(sim):
+        from hexapod.firmware_py.ground_model import GroundFootholds
+        made.append(GroundFootholds(cfg.ground_model))
+        return made[-1]
+    r = sim_runs.run_walk(cfg, terrain=terrain, duration=20.0, vy=0.1, seed=seed,
+                          footholds=source)
+    return r, made[-1]
+
+
+def test_with_the_ground_model_the_robot_crosses_the_ridge(robot):
+    """Issue 10: the 30 deg ridge (+15 / -15), foot contacts and the ground model: the
+    crossing ends at the goal line with no fault, and the model has learnt the second
+    roof face (a facet sloping down, found by the front feet)."""
+    r, src = _model_walk(robot, "ridge")
+    assert r["outcome"] == "ok" and r["reached_goal"] and not r["faults"], r["faults"]
+    slopes = [math.degrees(math.atan(f.coef[2])) for f in src.model.facets]
+    assert any(s < -10.0 for s in slopes), slopes
+
+
+def test_with_the_ground_model_the_valley_ends_in_a_clean_stop(robot):
+    """Issue 10, what is not solved yet: in the 135 deg valley the legs' range (about
+    -40..+30 mm about the stance plane) cannot span the crease under the middle legs
+    (~90 mm). The walk must then end as a clean latched stop -- fault ``foothold``,
+    nothing fallen, torque on -- never a fall (docs/results.md)."""
+    r, _ = _model_walk(robot, "valley")
+    assert r["outcome"] in ("ok", "faulted"), r["outcome"]
+    assert not r["fell"]
+    if r["outcome"] == "faulted":
+        assert "foothold" in r["faults"], r["faults"]

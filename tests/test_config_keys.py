@@ -6,7 +6,7 @@
    module (no setting that nothing uses), and the firmware has no ``getattr``
    fallback on a config object.
 3. The controller's sections (loop, gait, posture, attitude, supervisor,
-   touchdown) are wrapped so that reads are recorded, and scripted runs of the
+   touchdown, ground_model) are wrapped so that reads are recorded, and scripted runs of the
    controller and the service loop read every one of their fields (2 only checks
    that some code reads an attribute of that name).
 """
@@ -88,6 +88,9 @@ def _candidates(path, value):
     return []
 
 
+#: a value that is valid only together with another one (a cross check of config.py)
+REQUIRES = {("ground_model", "enabled"): {("touchdown", "enabled"): True}}
+
 RAW = C.load_yaml_dict()
 BASE = _flat(C.parse_robot_config(copy.deepcopy(RAW), source="/robot/muto.yaml"))
 LEAVES = [p for p, _ in _leaves(RAW) if p != ("schema_version",)]
@@ -104,6 +107,8 @@ def test_every_yaml_value_changes_the_config(path):
             continue
         d = copy.deepcopy(RAW)
         _set(d, path, cand)
+        for other, v in REQUIRES.get(path, {}).items():
+            _set(d, other, v)
         try:
             cfg = C.parse_robot_config(d, source="/robot/muto.yaml")
         except C.ConfigError as exc:
@@ -186,7 +191,8 @@ class _Recorder:
         return getattr(self._section, field)
 
 
-CONTROLLER_SECTIONS = ("loop", "gait", "posture", "attitude", "supervisor", "touchdown")
+CONTROLLER_SECTIONS = ("loop", "gait", "posture", "attitude", "supervisor", "touchdown",
+                       "ground_model")
 
 
 def _recording(cfg, log):
@@ -229,12 +235,14 @@ def _scripted_run(cfg, ticks, tilt_from=1000, tilt_to=1700, battery_lost=1800):
 def test_every_controller_setting_is_read_when_the_controller_runs():
     """Stronger than the name check above: the controller's sections, wrapped so that
     every field read is recorded, over scripted runs of the fuzzy and the baseline arm
-    (with the magnetometer and touch-down on) and one service loop tick."""
+    (with the magnetometer, touch-down, and touch-down with the ground model on) and one
+    service loop tick."""
     from hexapod.firmware_py.service import loop
     from hexapod.hal.fake import fake_hal
     base = C.load_robot_config()
     log = set()
     arms = (base.with_touchdown(enabled=True),
+            base.with_touchdown(enabled=True).with_ground_model(enabled=True),
             dataclasses.replace(base.with_arm(controller="baseline"),
                                 attitude=dataclasses.replace(base.attitude, use_mag=True)))
     for cfg in arms:

@@ -346,7 +346,7 @@ def slopes(cfg, trials: int = 5, pitches: Sequence[float] = (2, 4, 6), distance:
                       progress, out, meta, jobs=jobs, sim_overrides=sim_overrides)
 
 
-FOOTHOLDS = ("plane", "contact", "oracle", "oracle-slope")
+FOOTHOLDS = ("plane", "contact", "model", "oracle", "oracle-slope")
 
 
 def _oracle_runner(runner: Runner, part: str) -> Runner:
@@ -389,8 +389,10 @@ def transitions(cfg, trials: int = 10, terrains: Sequence[str] = TRANSITIONS,
     if footholds not in FOOTHOLDS:
         raise ValueError("footholds: expected %s, got %r" % (" or ".join(FOOTHOLDS), footholds))
     run = runner or _default_runner()
-    if footholds == "contact":
+    if footholds in ("contact", "model"):
         cfg = cfg.with_touchdown(enabled=True)
+        if footholds == "model":
+            cfg = cfg.with_ground_model(enabled=True)
     elif footholds != "plane":
         run = _oracle_runner(run, "plane" if footholds == "oracle-slope" else "residual")
     cases = []

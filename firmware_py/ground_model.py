@@ -1,0 +1,368 @@
+"""Ground model: the robot's belief of the roof around it (issue 10).
+
+The paper's gait puts every foot on one plane parallel to the body; beyond a
+ridge or valley crease that plane is wrong. Touch-down detection
+(``touchdown.py``) lets a foot *find* the ground at the end of its swing, but
+alone it learns only under that foot, and every foot beyond a crease must
+search (slow), or meets the rising face of a valley in mid-swing (stuck). The
+ground model keeps what the feet have felt, in a world-fixed frame, so that a
+crease found by the front feet tells the middle and rear feet where to land,
+and only surprises need a search.
+
+What a roof is, and so the model: **planar facets** (roof faces, the two sides
+of a flashing step) meeting at creases (ridges, valleys, hips) and steps.
+
+* **Frame and odometry.** World axes from the attitude estimate (``Estimate.rotation``:
+  roll and pitch from gravity, yaw gyro-integrated); the origin is where the model
+  started. The body position comes from the stance feet (leg odometry): a foot on the
+  ground does not move, so each support foot's world point ("anchor", set when it
+  became support) minus its position relative to the body (commanded kinematics,
+  rotated into the world) is the body position; the mean over the anchored support
+  feet is used. Drift comes only from the attitude error and foot slip, and it does
+  not matter much: the model is used within one body length of where it was felt.
+* **Evidence** (``GroundModel.add``): world points on the surface with an
+  uncertainty. Touch-downs are one kind (``GroundFootholds.observe`` adds the point
+  where each foot found the ground); a range sensor would be another -- the
+  interface takes any points.
+* **Facets.** A point within ``facet_tol`` of a facet's plane joins the nearest such
+  facet; otherwise it starts a new one (a crease or a step, felt). A facet's plane is
+  the least-squares fit of its points with a weak prior on its slope (the slope of the
+  facet the robot stood on when it was found: one or two points do not fix a slope).
+  A new point replaces older points of *other* facets within ``replace_radius``
+  horizontally (the ground is where it was felt last: a wrong contact -- a switch
+  that closed in mid-air -- is overwritten by the next touch-down there, and never
+  spreads further than its own facet). Points further than ``forget_distance`` from
+  the body, or beyond the ``memory`` newest, are forgotten.
+* **Prediction** (``GroundModel.height``): the facet whose points are nearest the
+  query, in plan; between two facets (within ``blend_band`` of both) the roof's shape
+  decides: if the two planes cross between their point clouds it is a crease, the
+  surface is the lower of the two where each facet lies below the other one's plane
+  (a convex ridge: ``min``) and the higher where it lies above (a concave valley:
+  ``max``); planes that do not cross there are a step, and the nearest facet holds.
+  Where nothing has been felt the nearest facet is extrapolated: the ground goes on
+  as it was (the touch-down search then handles a surprise).
+
+``GroundFootholds`` is the model as the controller's ``footholds.FootholdSource``:
+``heights`` gives the *expected* ground offset of each foot (along the body z axis,
+relative to the gait's stance plane) at the point where its swing will end, which
+touch-down (``touchdown.update(expect=...)``) flies the swing to; ``observe`` takes
+the feet as commanded after touch-down, for odometry and evidence. It needs foot
+contact sensors (``touchdown.enabled``): without them every foot lands on the plane
+and the model *is* the plane -- the robot as shipped (config check).
+
+Pure logic, numbers in and out; the classes update their own state in place.
+"""
+from typing import List, NamedTuple, Optional
+
+import numpy as np
+
+from . import kinematics
+from .config import GroundModelConfig
+from .footholds import FootholdObservation, FootholdQuery, FootholdSource
+
+_PRIOR_LEVER = 0.1     # m: the slope prior weighs like one point this far from the centroid
+_ESTABLISHED = 0.03    # m: a facet whose points spread this much (std) every way fixes its plane
+
+
+def _spread(pts: np.ndarray) -> float:
+    """Smallest standard deviation of the points' plan positions over all directions."""
+    if len(pts) < 3:
+        return 0.0
+    d = pts[:, :2] - pts[:, :2].mean(axis=0)
+    return float(np.sqrt(max(0.0, np.linalg.eigvalsh(d.T @ d / len(pts))[0])))
+
+
+class Facet:
+    """One planar face z = a + b x + c y (world), fitted to its points."""
+
+    __slots__ = ("coef", "prior")
+
+    def __init__(self, coef: np.ndarray, prior: np.ndarray):
+        self.coef = np.array(coef, float)      # (a, b, c)
+        self.prior = np.array(prior, float)    # (b, c): slope prior
+
+    def z(self, xy: np.ndarray) -> np.ndarray:
+        return self.coef[0] + xy[..., 0] * self.coef[1] + xy[..., 1] * self.coef[2]
+
+    def copy(self) -> "Facet":
+        return Facet(self.coef, self.prior)
+
+
+class GroundModel:
+    """Facets of felt ground, in a world-fixed frame (see the module docstring)."""
+
+    __slots__ = ("p", "pts", "facet_of", "facets", "added", "rejected")
+
+    def __init__(self, p: GroundModelConfig):
+        self.p = p
+        self.pts = np.zeros((0, 3))            # world points, oldest first
+        self.facet_of = np.zeros(0, int)       # facet index of each point
+        self.facets: List[Facet] = []
+        self.added = 0                         # evidence points taken
+        self.rejected = 0                      # points overwritten by newer ones nearby
+
+    def copy(self) -> "GroundModel":
+        c = GroundModel(self.p)
+        c.pts, c.facet_of = self.pts.copy(), self.facet_of.copy()
+        c.facets = [f.copy() for f in self.facets]
+        c.added, c.rejected = self.added, self.rejected
+        return c
+
+    @property
+    def empty(self) -> bool:
+        return len(self.pts) == 0
+
+    # ------------------------------------------------------------------ evidence
+    def add(self, points: np.ndarray, near: Optional[np.ndarray] = None) -> None:
+        """Take world points on the surface (touch-downs, or any other evidence).
+        ``near``: the body position, to forget points far from it."""
+        for q in np.atleast_2d(np.asarray(points, float)):
+            if np.isfinite(q).all():
+                self._add_one(q)
+        if near is not None and len(self.pts):
+            d = np.hypot(self.pts[:, 0] - near[0], self.pts[:, 1] - near[1])
+            self._keep(d <= self.p.forget_distance)
+
+    def add_plane(self, points: np.ndarray) -> None:
+        """Take points known to lie on one plane (the feet of the standing robot: the
+        model's first facet), fitted without a prior."""
+        pts = np.atleast_2d(np.asarray(points, float))
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        if len(pts) < 3:
+            return
+        A = np.c_[np.ones(len(pts)), pts[:, :2]]
+        coef = np.linalg.lstsq(A, pts[:, 2], rcond=None)[0]
+        self.facets.append(Facet(coef, coef[1:]))
+        self.pts = np.vstack([self.pts, pts])
+        self.facet_of = np.append(self.facet_of, np.full(len(pts), len(self.facets) - 1))
+        self.added += len(pts)
+        self._refit(len(self.facets) - 1)
+
+    def _add_one(self, q: np.ndarray) -> None:
+        p = self.p
+        if len(self.pts):
+            # the ground is where it was felt last: older points of other facets here go
+            d = np.hypot(self.pts[:, 0] - q[0], self.pts[:, 1] - q[1])
+            close = d < p.replace_radius
+            if close.any():
+                dz = np.abs(self.pts[close, 2] - q[2])
+                stale = np.zeros(len(self.pts), bool)
+                stale[np.flatnonzero(close)[dz > p.facet_tol]] = True
+                if stale.any():
+                    self.rejected += int(stale.sum())
+                    self._keep(~stale)
+        k = self._facet_for(q)
+        self.pts = np.vstack([self.pts, q[None, :]])
+        self.facet_of = np.append(self.facet_of, k)
+        self.added += 1
+        if len(self.pts) > p.memory:
+            keep = np.ones(len(self.pts), bool)
+            keep[: len(self.pts) - p.memory] = False
+            self._keep(keep)
+        else:
+            self._refit(self.facet_of[-1])
+
+    def _facet_for(self, q: np.ndarray) -> int:
+        """Index of the facet ``q`` belongs to: the nearest plane within ``facet_tol`` of
+        ``q`` for a facet whose points fix its plane (spread at least ``_ESTABLISHED``
+        in every direction in plan); for a younger one (points in a row fix no slope
+        across it), the plane refitted with ``q`` must pass within ``facet_tol`` of all
+        its points and ``q``; a new facet if none takes it."""
+        tol = self.p.facet_tol
+        cand = []
+        for k, f in enumerate(self.facets):
+            cand.append((abs(float(q[2] - f.z(q[:2]))), k))
+        for r, k in sorted(cand):
+            m = self.facet_of == k
+            if _spread(self.pts[m]) >= _ESTABLISHED:   # a plane its points fix: within tol
+                if r <= tol:
+                    return k
+                continue
+            # a young facet (its slope is mostly prior): does a plane through it and q
+            # still pass within tolerance of all of them?
+            pts = np.vstack([self.pts[m], q[None, :]])
+            coef = self._fit(pts, self.facets[k].prior)
+            if float(np.abs(pts[:, 2] - coef[0] - pts[:, :2] @ coef[1:]).max()) <= tol:
+                return k
+        # a new facet: through q, with the slope of the ground it was found from
+        prior = np.zeros(2)
+        if len(self.pts):
+            j = int(np.argmin(np.hypot(self.pts[:, 0] - q[0], self.pts[:, 1] - q[1])))
+            prior = self.facets[self.facet_of[j]].coef[1:].copy()
+        a = q[2] - q[0] * prior[0] - q[1] * prior[1]
+        self.facets.append(Facet(np.r_[a, prior], prior))
+        return len(self.facets) - 1
+
+    def _keep(self, keep: np.ndarray) -> None:
+        """Keep only the points ``keep``; drop facets left without points; refit."""
+        self.pts, self.facet_of = self.pts[keep], self.facet_of[keep]
+        used = sorted(set(int(k) for k in self.facet_of))
+        if len(used) != len(self.facets):
+            remap = {k: n for n, k in enumerate(used)}
+            self.facets = [self.facets[k] for k in used]
+            self.facet_of = np.array([remap[int(k)] for k in self.facet_of], int)
+        for k in range(len(self.facets)):
+            self._refit(k)
+
+    def _refit(self, k: int) -> None:
+        f = self.facets[k]
+        f.coef = self._fit(self.pts[self.facet_of == k], f.prior)
+
+    def _fit(self, pts: np.ndarray, prior: np.ndarray) -> np.ndarray:
+        """(a, b, c): least squares of ``pts`` about their centroid, the slope prior
+        ``prior`` weighing like ``prior_weight`` points at 0.1 m."""
+        c = pts.mean(axis=0)
+        d = pts - c
+        w = self.p.prior_weight * _PRIOR_LEVER
+        A = np.vstack([d[:, :2], w * np.eye(2)])
+        b = np.r_[d[:, 2], w * prior]
+        slope = np.linalg.lstsq(A, b, rcond=None)[0]
+        return np.r_[c[2] - c[0] * slope[0] - c[1] * slope[1], slope]
+
+    # ---------------------------------------------------------------- prediction
+    def height(self, xy: np.ndarray) -> np.ndarray:
+        """(n,) predicted surface height z at the world points ``xy`` (n, 2); NaN where
+        the model is empty."""
+        xy = np.atleast_2d(np.asarray(xy, float))
+        n = len(xy)
+        if self.empty:
+            return np.full(n, np.nan)
+        d = np.hypot(xy[:, None, 0] - self.pts[None, :, 0], xy[:, None, 1] - self.pts[None, :, 1])
+        nf = len(self.facets)
+        if nf == 1:
+            return self.facets[0].z(xy)
+        # distance of each query to each facet's nearest point
+        dist = np.full((n, nf), np.inf)
+        for k in range(nf):
+            m = self.facet_of == k
+            dist[:, k] = d[:, m].min(axis=1)
+        order = np.argsort(dist, axis=1)
+        out = np.empty(n)
+        for i in range(n):
+            k1, k2 = int(order[i, 0]), int(order[i, 1])
+            f1, f2 = self.facets[k1], self.facets[k2]
+            z1 = float(f1.z(xy[i]))
+            out[i] = z1
+            if dist[i, k2] - dist[i, k1] > self.p.blend_band:
+                continue
+            shape = self._shape(k1, k2)
+            if shape > 0:                       # a ridge: the lower of the two planes
+                out[i] = min(z1, float(f2.z(xy[i])))
+            elif shape < 0:                     # a valley: the higher
+                out[i] = max(z1, float(f2.z(xy[i])))
+        return out
+
+    def _shape(self, k1: int, k2: int) -> int:
+        """+1: facets k1, k2 meet at a convex crease (each lies below the other's plane
+        at its own points, i.e. the other plane is above it: a ridge); -1: concave (a
+        valley); 0: the planes do not cross between the points (a step)."""
+        p1 = self.pts[self.facet_of == k1]
+        p2 = self.pts[self.facet_of == k2]
+        f1, f2 = self.facets[k1], self.facets[k2]
+        a = f2.z(p1[:, :2]) - p1[:, 2]          # facet 2's plane over facet 1's points
+        b = f1.z(p2[:, :2]) - p2[:, 2]
+        tol = self.p.facet_tol
+        if (a > tol).all() and (b > tol).all():
+            return 1
+        if (a < -tol).all() and (b < -tol).all():
+            return -1
+        return 0
+
+
+class Odometry(NamedTuple):
+    """Where the model believes the body is."""
+    position: np.ndarray      # (3,) m, body origin in the model's world frame
+    anchored: int             # support feet it was computed from
+
+
+class GroundFootholds(FootholdSource):
+    """The ground model as the controller's foothold source (see the module docstring).
+
+    A ``footholds.FootholdSource`` (``heights``, ``observe``, ``copy``)."""
+
+    name = "ground-model"
+    #: heights are where the ground is *expected* (touch-down flies the swing there),
+    #: not offsets added to the gait's feet
+    expects = True
+
+    def __init__(self, p: GroundModelConfig):
+        self.p = p
+        self.model = GroundModel(p)
+        self.pos = np.zeros(3)                 # body position, model frame
+        self.anchor = np.zeros((6, 3))         # world point of each support foot
+        self.anchored = np.zeros(6, bool)
+        self.was_landed = np.zeros(6, bool)
+        self.expect = np.zeros(6)             # m, the last heights given
+        self.last_t: Optional[float] = None
+        self.resets = 0
+
+    def copy(self) -> "GroundFootholds":
+        c = GroundFootholds(self.p)
+        c.model = self.model.copy()
+        c.pos, c.anchor, c.anchored = self.pos.copy(), self.anchor.copy(), self.anchored.copy()
+        c.was_landed, c.expect = self.was_landed.copy(), self.expect.copy()
+        c.last_t, c.resets = self.last_t, self.resets
+        return c
+
+    def reset(self) -> None:
+        """Forget everything (the robot stood up again: its feet are somewhere new)."""
+        self.model = GroundModel(self.p)
+        self.pos = np.zeros(3)
+        self.anchored[:] = False
+        self.was_landed[:] = False
+        self.resets += 1
+
+    def heights(self, q: FootholdQuery) -> Optional[np.ndarray]:
+        """(6,) expected ground offset of each foot along the body z axis, relative to
+        the gait's stance plane: at its touch-down point for a swinging foot, under it
+        otherwise; None before anything was felt (the plane)."""
+        if self.model.empty or q.rotation is None:
+            return None
+        pts = np.array(q.feet, float)
+        swing = ~q.stance
+        pts[swing, :2] = q.landing[swing, :2]
+        pts[:, 2] = q.gait.neutral[:, 2]        # the stance plane, not the swing lift
+        w = self._world(pts, q.pose, q.pivot, q.rotation)
+        h = self.model.height(w[:, :2])
+        self.expect = (h - w[:, 2]) / max(float(q.rotation[2, 2]), 0.3)
+        return self.expect.copy()
+
+    def _world(self, feet: np.ndarray, pose, pivot: np.ndarray, R: np.ndarray) -> np.ndarray:
+        rx, ry = pose.rotation
+        posed = kinematics.body_pose_feet(feet, pose.translation, rx=rx, ry=ry, pivot=pivot)
+        return self.pos + posed @ R.T
+
+    def observe(self, o: FootholdObservation) -> None:
+        """Odometry from the feet in stance, evidence from the feet that landed.
+
+        A foot that lands early (before the end of its swing) still moves horizontally
+        to its touch-down point in the gait; it becomes an odometry anchor only when
+        its stance begins (the gait's stance and on the ground), while its contact
+        point is evidence at once."""
+        if self.last_t is not None and not 0.0 <= o.t - self.last_t <= self.p.gap:
+            self.reset()                        # not on its feet meanwhile: start again
+        self.last_t = o.t
+        rx, ry = o.pose.rotation
+        posed = kinematics.body_pose_feet(o.feet, o.pose.translation, rx=rx, ry=ry,
+                                          pivot=o.pivot)
+        rel = posed @ o.rotation.T               # foot - body, world axes
+        standing = o.support & o.stance
+        keep = standing & self.anchored
+        if keep.any():
+            self.pos = (self.anchor[keep] - rel[keep]).mean(axis=0)
+        self.anchored &= standing
+        new = standing & ~self.anchored
+        if new.any():
+            self.anchor[new] = self.pos + rel[new]
+            self.anchored |= new
+        if self.model.empty:
+            if standing.sum() >= 3:             # the ground it stands on: one facet
+                self.model.add_plane(self.pos + rel[standing])
+        else:
+            felt = o.landed & ~self.was_landed
+            if felt.any():
+                self.model.add(self.pos + rel[felt], near=self.pos)
+        self.was_landed[:] = o.landed
+
+    def odometry(self) -> Odometry:
+        return Odometry(self.pos.copy(), int(self.anchored.sum()))
