@@ -5,7 +5,7 @@
                               [--json] [--out results.json]
     hexapod experiment transitions [--trials 10] [--terrains ridge,ridge-0/-30,...]
                                    [--timeout 25] [--speed 0.1] [--arms ours,baseline]
-                                   [--footholds plane|contact|oracle|oracle-slope] [--seed 0]
+                                   [--footholds plane|contact|model|oracle|oracle-slope] [--seed 0]
                                    [--jobs N] [--sim-preset default|fast|legacy] [--json]
                                    [--out results.json]
 
@@ -69,7 +69,7 @@ def register(sub: "argparse._SubParsersAction") -> None:
     t.add_argument("--timeout", type=float, default=25.0,
                    help="simulated walking seconds before a run counts as not crossed "
                         "(default 25)")
-    t.add_argument("--footholds", choices=("plane", "contact", "oracle", "oracle-slope"),
+    t.add_argument("--footholds", choices=("plane", "contact", "model", "oracle", "oracle-slope"),
                    default="plane",
                    help="plane: the controller as it is (default); contact: touch-down "
                         "detection with the simulated foot contact sensors "
