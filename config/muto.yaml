@@ -259,6 +259,8 @@ ground_model:
   memory: 48              # touch-down points kept (8 gait cycles of 6 feet) ...
   forget_distance_m: 0.8  # ... and only within this of the body
   gap_s: 0.1              # not on its feet this long (sat down, disarmed): start afresh
+  relocalize_gain: 0.5    # a touch-down on known ground corrects this much of the height
+                          # drift of the leg odometry (feet slipping down a roof)
   level_rate_mps: 0.1     # the body follows the mean plane of the ground under and ahead of
                           # the feet this fast (touchdown.level_rate_mps without the model)
   rise_until: 0.4         # a swing to higher ground is there by this fraction of the swing

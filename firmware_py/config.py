@@ -309,6 +309,7 @@ class GroundModelConfig:
     memory: int = setting("memory", Int(lo=6, hi=1000), 48)
     forget_distance: float = setting("forget_distance_m", Num(gt=0, hi=10), 0.8)
     gap: float = setting("gap_s", Num(gt=0, hi=10), 0.1)
+    relocalize_gain: float = setting("relocalize_gain", Num(lo=0, hi=1), 0.5)
     level_rate: float = setting("level_rate_mps", Num(lo=0, hi=1), 0.1)
     rise_until: float = setting("rise_until", Num(lo=0, hi=1), 0.4)
     drop_from: float = setting("drop_from", Num(lo=0, lt=1), 0.5)

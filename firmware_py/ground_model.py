@@ -19,7 +19,9 @@ of a flashing step) meeting at creases (ridges, valleys, hips) and steps.
   became support) minus its position relative to the body (commanded kinematics,
   rotated into the world) is the body position; the mean over the anchored support
   feet is used. Drift comes only from the attitude error and foot slip, and it does
-  not matter much: the model is used within one body length of where it was felt.
+  not matter much: the model is used within one body length of where it was felt,
+  and a foot that lands on known ground within ``facet_tol`` of the prediction pulls the
+  robot's height back onto the map (``relocalize_gain``).
 * **Evidence** (``GroundModel.add``): world points on the surface with an
   uncertainty. Touch-downs are one kind (``GroundFootholds.observe`` adds the point
   where each foot found the ground); a range sensor would be another -- the
@@ -361,8 +363,25 @@ class GroundFootholds(FootholdSource):
         else:
             felt = o.landed & ~self.was_landed
             if felt.any():
-                self.model.add(self.pos + rel[felt], near=self.pos)
+                pts = self.pos + rel[felt]
+                pts[:, 2] += self._relocalize(pts)
+                self.model.add(pts, near=self.pos)
         self.was_landed[:] = o.landed
+
+    def _relocalize(self, pts: np.ndarray) -> float:
+        """Vertical drift correction (m) from touch-downs on known ground: where a foot
+        lands within ``facet_tol`` of the model's prediction, the difference is the
+        odometry's drift since that ground was felt (feet that slip down a roof, the
+        attitude error); ``relocalize_gain`` of it moves the robot (its position and
+        anchors) back onto the map. A surprise (further off) is new ground, not drift."""
+        r = pts[:, 2] - self.model.height(pts[:, :2])
+        known = np.abs(r) <= self.p.facet_tol
+        if not known.any():
+            return 0.0
+        c = -self.p.relocalize_gain * float(r[known].mean())
+        self.pos[2] += c
+        self.anchor[:, 2] += c
+        return c
 
     def odometry(self) -> Odometry:
         return Odometry(self.pos.copy(), int(self.anchored.sum()))

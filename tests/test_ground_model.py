@@ -100,7 +100,7 @@ def test_points_far_behind_are_forgotten(cfg):
     assert len(m.pts) == 1
 
 
-def _walk(cfg, slope_deg, seconds, att_noise_deg=0.0, seed=0):
+def _walk(cfg, slope_deg, seconds, att_noise_deg=0.0, seed=0, drift_at=None):
     """Drive GroundFootholds.observe with the gait's own feet on an ideal roof: the body
     walks forward at 0.1 m/s along a plane of ``slope_deg``; returns (model, true
     body displacement, source)."""
@@ -129,6 +129,9 @@ def _walk(cfg, slope_deg, seconds, att_noise_deg=0.0, seed=0):
         Rn = R @ np.array([[1, 0, 0], [0, math.cos(n[0]), -math.sin(n[0])],
                            [0, math.sin(n[0]), math.cos(n[0])]])
         t += dt
+        if drift_at is not None and abs(t - drift_at) < dt / 2:
+            src.pos[2] += 0.006             # the feet slipped: the odometry is 6 mm off
+            src.anchor[:, 2] += 0.006
         src.observe(FootholdObservation(t, feet, stance, stance, stance.copy(),
                                         body_pose.NEUTRAL, pivot, Rn))
     return src, pos
@@ -149,6 +152,19 @@ def test_leg_odometry_drift_is_bounded_with_attitude_noise(cfg):
     distance (the model is used within a body length of where it was felt)."""
     src, pos = _walk(cfg, 18.4, 10.0, att_noise_deg=0.5, seed=5)
     assert np.linalg.norm(src.pos - pos) < 0.02 * np.linalg.norm(pos)
+
+
+def test_touchdowns_on_known_ground_pull_the_height_drift_back(cfg):
+    """6 mm of vertical odometry drift (feet that slipped) on a known roof: the
+    touch-downs that follow land 6 mm off the map (within facet_tol: known ground, not
+    a surprise) and pull the robot back onto it; without the correction it stays."""
+    moved = {}
+    for gain in (0.0, cfg.ground_model.relocalize_gain):
+        c = cfg.with_ground_model(relocalize_gain=gain)
+        src, pos = _walk(c, 18.4, 6.0, drift_at=3.0)
+        moved[gain] = abs(float(src.pos[2] - pos[2]))
+    assert moved[0.0] > 0.005
+    assert moved[cfg.ground_model.relocalize_gain] < 0.002   # (the facet gives a little too)
 
 
 def test_a_pause_off_the_feet_starts_the_model_afresh(cfg):
