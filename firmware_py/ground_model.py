@@ -93,7 +93,8 @@ class Facet:
 class GroundModel:
     """Facets of felt ground, in a world-fixed frame (see the module docstring)."""
 
-    __slots__ = ("p", "pts", "facet_of", "facets", "added", "rejected")
+    __slots__ = ("p", "pts", "facet_of", "facets", "added", "rejected", "_shape_cache",
+                 "_member_cache")
 
     def __init__(self, p: GroundModelConfig):
         self.p = p
@@ -102,12 +103,15 @@ class GroundModel:
         self.facets: List[Facet] = []
         self.added = 0                         # evidence points taken
         self.rejected = 0                      # points overwritten by newer ones nearby
+        self._shape_cache: Optional[np.ndarray] = None
+        self._member_cache: Optional[np.ndarray] = None
 
     def copy(self) -> "GroundModel":
         c = GroundModel(self.p)
         c.pts, c.facet_of = self.pts.copy(), self.facet_of.copy()
         c.facets = [f.copy() for f in self.facets]
         c.added, c.rejected = self.added, self.rejected
+        c._shape_cache = c._member_cache = None
         return c
 
     @property
@@ -207,6 +211,7 @@ class GroundModel:
             self._refit(k)
 
     def _refit(self, k: int) -> None:
+        self._shape_cache = self._member_cache = None
         f = self.facets[k]
         f.coef = self._fit(self.pts[self.facet_of == k], f.prior)
 
@@ -229,30 +234,40 @@ class GroundModel:
         n = len(xy)
         if self.empty:
             return np.full(n, np.nan)
-        d = np.hypot(xy[:, None, 0] - self.pts[None, :, 0], xy[:, None, 1] - self.pts[None, :, 1])
         nf = len(self.facets)
+        coef = np.array([f.coef for f in self.facets])           # (nf, 3)
+        z = coef[:, 0] + xy @ coef[:, 1:].T                        # (n, nf)
         if nf == 1:
-            return self.facets[0].z(xy)
-        # distance of each query to each facet's nearest point
-        dist = np.full((n, nf), np.inf)
-        for k in range(nf):
-            m = self.facet_of == k
-            dist[:, k] = d[:, m].min(axis=1)
+            return z[:, 0]
+        dx = xy[:, None, :] - self.pts[None, :, :2]
+        d2 = (dx * dx).sum(axis=2)                                 # (n, points) squared
+        # squared distance of each query to each facet's nearest point
+        dist = np.where(self._members()[None, :, :], d2[:, None, :], np.inf).min(axis=2)
         order = np.argsort(dist, axis=1)
-        out = np.empty(n)
-        for i in range(n):
-            k1, k2 = int(order[i, 0]), int(order[i, 1])
-            f1, f2 = self.facets[k1], self.facets[k2]
-            z1 = float(f1.z(xy[i]))
-            out[i] = z1
-            if dist[i, k2] - dist[i, k1] > self.p.blend_band:
-                continue
-            shape = self._shape(k1, k2)
-            if shape > 0:                       # a ridge: the lower of the two planes
-                out[i] = min(z1, float(f2.z(xy[i])))
-            elif shape < 0:                     # a valley: the higher
-                out[i] = max(z1, float(f2.z(xy[i])))
-        return out
+        rows = np.arange(n)
+        k1, k2 = order[:, 0], order[:, 1]
+        dist = np.sqrt(dist)
+        z1, z2 = z[rows, k1], z[rows, k2]
+        shape = np.where(dist[rows, k2] - dist[rows, k1] <= self.p.blend_band,
+                         self._shapes()[k1, k2], 0)
+        return np.where(shape > 0, np.minimum(z1, z2), np.where(shape < 0, np.maximum(z1, z2), z1))
+
+    def _members(self) -> np.ndarray:
+        """(nf, points) bool: which points belong to which facet (cached with the shapes)."""
+        if self._member_cache is None:
+            self._member_cache = self.facet_of[None, :] == np.arange(len(self.facets))[:, None]
+        return self._member_cache
+
+    def _shapes(self) -> np.ndarray:
+        """(nf, nf) ``_shape`` of every facet pair (cached until the model changes)."""
+        if self._shape_cache is None:
+            nf = len(self.facets)
+            m = np.zeros((nf, nf), int)
+            for a in range(nf):
+                for b in range(a + 1, nf):
+                    m[a, b] = m[b, a] = self._shape(a, b)
+            self._shape_cache = m
+        return self._shape_cache
 
     def _shape(self, k1: int, k2: int) -> int:
         """+1: facets k1, k2 meet at a convex crease (each lies below the other's plane
@@ -315,18 +330,20 @@ class GroundFootholds(FootholdSource):
         self.resets += 1
 
     def heights(self, q: FootholdQuery) -> Optional[np.ndarray]:
-        """(6,) expected ground offset of each foot along the body z axis, relative to
-        the gait's stance plane: at its touch-down point for a swinging foot, under it
-        otherwise; None before anything was felt (the plane)."""
+        """(6,) expected ground offset of each swinging foot at its touch-down point,
+        along the body z axis, relative to the gait's stance plane; 0 for a foot in
+        stance (it stands on the ground it found: touch-down keeps that offset); None
+        before anything was felt (the plane)."""
         if self.model.empty or q.rotation is None:
             return None
-        pts = np.array(q.feet, float)
         swing = ~q.stance
-        pts[swing, :2] = q.landing[swing, :2]
-        pts[:, 2] = q.gait.neutral[:, 2]        # the stance plane, not the swing lift
-        w = self._world(pts, q.pose, q.pivot, q.rotation)
-        h = self.model.height(w[:, :2])
-        self.expect = (h - w[:, 2]) / max(float(q.rotation[2, 2]), 0.3)
+        self.expect = np.zeros(6)
+        if swing.any():
+            pts = np.array(q.landing[swing], float)
+            pts[:, 2] = q.gait.neutral[swing, 2]   # the stance plane, not the swing lift
+            w = self._world(pts, q.pose, q.pivot, q.rotation)
+            h = self.model.height(w[:, :2])
+            self.expect[swing] = (h - w[:, 2]) / max(float(q.rotation[2, 2]), 0.3)
         return self.expect.copy()
 
     def _world(self, feet: np.ndarray, pose, pivot: np.ndarray, R: np.ndarray) -> np.ndarray:

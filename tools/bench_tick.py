@@ -11,6 +11,8 @@ with seeded noise. Target: p99 <= 0.5 ms on the dev machine.
 ``--touchdown``: with touch-down detection on (``firmware_py/touchdown.py``) on
 flat ground: a foot's contact closes when it was commanded down to the stance
 plane (every touch-down finds the ground after the short probe it takes).
+``--ground-model``: the same with the ground model on (``firmware_py/ground_model.py``;
+implies ``--touchdown``): its odometry, touch-down evidence and expectations every tick.
 """
 import argparse
 import json
@@ -27,20 +29,25 @@ def register_tick(bsub: "argparse._SubParsersAction") -> None:
     t.add_argument("--swing", choices=("bezier", "semicircle"), default=None)
     t.add_argument("--touchdown", action="store_true",
                    help="with touch-down detection and synthetic foot contacts")
+    t.add_argument("--ground-model", action="store_true",
+                   help="with the ground model as well (implies --touchdown)")
     t.add_argument("--json", action="store_true", help="JSON output")
     t.set_defaults(func=run_tick)
 
 
 def measure(cfg, ticks: int = 20000, slope_deg: float = 10.0, controller=None, swing=None,
-            progress=None, touchdown: bool = False) -> dict:
+            progress=None, touchdown: bool = False, ground_model: bool = False) -> dict:
     import numpy as np
     from hexapod.firmware_py import controller as ctl
     from hexapod.firmware_py.commands import Command
     from hexapod.hal.types import ImuSample
     g = 9.80665
     rng = np.random.default_rng(0)
+    touchdown = touchdown or ground_model
     if touchdown:
         cfg = cfg.with_touchdown(enabled=True)
+    if ground_model:
+        cfg = cfg.with_ground_model(enabled=True)
 
     def contacts(s):
         # flat ground: a foot touches when last commanded at (or below) the stance plane
@@ -85,7 +92,7 @@ def measure(cfg, ticks: int = 20000, slope_deg: float = 10.0, controller=None, s
         "benchmark": "controller step (attitude + supervisor + gait + margin + posture + IK)",
         "ticks": ticks, "slope_deg": slope_deg,
         "controller": s.params.cfg.posture.controller, "swing": s.gp.swing, "gait": s.gp.kind,
-        "touchdown": bool(touchdown),
+        "touchdown": bool(touchdown), "ground_model": bool(ground_model),
         "median_us": round(float(np.median(us)), 2),
         "p99_us": round(float(np.percentile(us, 99)), 2),
         "p999_us": round(float(np.percentile(us, 99.9)), 2),
@@ -105,7 +112,7 @@ def run_tick(args: argparse.Namespace) -> int:
         return 2
     prog = None if args.json else (lambda k: print("  %d ticks ..." % k, file=sys.stderr))
     rep = measure(cfg, args.ticks, args.slope_deg, args.controller, args.swing, prog,
-                  touchdown=args.touchdown)
+                  touchdown=args.touchdown, ground_model=args.ground_model)
     if args.json:
         print(json.dumps(rep, indent=2))
     else:
