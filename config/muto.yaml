@@ -263,6 +263,10 @@ ground_model:
                           # drift of the leg odometry (feet slipping down a roof)
   level_rate_mps: 0.1     # the body follows the mean plane of the ground under and ahead of
                           # the feet this fast (touchdown.level_rate_mps without the model)
+  level_ahead: true       # the levelling counts a swinging foot where it will land (the
+                          # body turns to the ground ahead before the foot is down) ...
+  ahead_margin_mm: 50     # ... while the stability margin is above this (leaning ahead
+                          # tips the CoG over a crest: falls on ridge-30/-30 without it)
   rise_until: 0.4         # a swing to higher ground is there by this fraction of the swing
   drop_from: 0.5          # a swing to lower ground goes down only from this fraction on (it
                           # clears the crest it steps over)

@@ -145,6 +145,14 @@ def _leg_reaches(s: "ControllerState", leg: int, foot: np.ndarray) -> bool:
     return True
 
 
+def _lean_ahead(s: "ControllerState") -> bool:
+    """Level toward where the swinging feet will land (``ground_model.level_ahead``) only
+    while the stability margin of the last tick has ``ahead_margin`` to spare: leaning
+    to the ground ahead tips the CoG over a crest (a fall on ridge-30/-30 without it)."""
+    gm = s.params.cfg.ground_model
+    return gm.level_ahead and s.margin > gm.ahead_margin
+
+
 def _swing_shape(s: "ControllerState") -> Tuple[float, float, float]:
     gm = s.params.cfg.ground_model
     return gm.rise_until, gm.drop_from, gm.swing_rate
@@ -174,7 +182,8 @@ def touchdown_place(s: "ControllerState", feet: np.ndarray, stance: np.ndarray,
                                     reach_ok=lambda i, f: _leg_reaches(s, i, f),
                                     expect=expect, swing_shape=_swing_shape(s),
                                     level_rate=None if expect is None
-                                    else s.params.cfg.ground_model.level_rate)
+                                    else s.params.cfg.ground_model.level_rate,
+                                    level_ahead=_lean_ahead(s))
     latched = s.sup.latched
     if tp.stop_on_missing and td.missing.any() and "foothold" not in latched:
         s.sup.latch("foothold", "no ground under foot %s within %.0f mm below the others"

@@ -223,7 +223,8 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
            reach_ok: Optional[Callable[[int, np.ndarray], bool]] = None,
            expect: Optional[np.ndarray] = None,
            swing_shape: Tuple[float, float, float] = (0.4, 0.5, 0.3),
-           level_rate: Optional[float] = None) -> Tuple[np.ndarray, np.ndarray]:
+           level_rate: Optional[float] = None,
+           level_ahead: bool = False) -> Tuple[np.ndarray, np.ndarray]:
     """After the gait step. Returns (feet (6, 3) with the offsets, support mask (6,)).
 
     feet       -- the gait's feet this tick (nominal body frame, m)
@@ -244,6 +245,9 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
                   as without it.
     level_rate -- m/s, the levelling rate (None: ``tp.level_rate``; the ground model,
                   which knows the ground ahead, levels faster)
+    level_ahead -- with ``expect``: the levelling counts a swinging foot where it is
+                  expected to land (the body turns to the ground ahead before the foot
+                  is down; it leans over a crest, too)
     The support mask is ``support_mask``.
     """
     if not tp.enabled:
@@ -305,8 +309,9 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
     stop = tp.stop_on_missing and bool(ts.missing.any())
     rate = tp.level_rate if level_rate is None else level_rate
     if not stop and rate > 0.0 and (tp.level_to_probe or not ts.searching.any()):
+        ahead = (swing_u >= 0.0) & ~ts.landed & ~ts.searching & level_ahead
         _level(tp, ts, neutral_xy, legs, rate * dt, None if expect is None else
-               np.where((swing_u >= 0.0) & ~ts.landed & ~ts.searching, expect, ts.dz))
+               np.where(ahead, np.clip(expect, -tp.reach, tp.max_rise), ts.dz))
     _lean_away(tp, ts, neutral_xy, legs, swing_u, step_v)
     out = compose(ts, feet, swing_u, nominal_z, legs)
     ts.last[:] = out[:, 2] - nominal_z

@@ -238,3 +238,14 @@ def test_the_robot_as_shipped_walks_on_the_plane():
     from hexapod.firmware_py import controller, footholds
     assert not cfg.ground_model.enabled
     assert controller.init_controller(cfg).footholds is footholds.PLANE
+
+
+def test_the_body_leans_toward_the_ground_ahead_only_with_margin_to_spare(cfg):
+    """Levelling toward where the swinging feet will land tips the CoG over a crest; it
+    is allowed only while the last stability margin exceeds ahead_margin."""
+    from hexapod.firmware_py import controller, footholds
+    s = controller.init_controller(cfg)
+    s.margin = cfg.ground_model.ahead_margin + 0.01
+    assert footholds._lean_ahead(s)
+    s.margin = cfg.ground_model.ahead_margin - 0.01
+    assert not footholds._lean_ahead(s)
