@@ -123,6 +123,15 @@ loop:
   compensation_overflow: shift  # walking, the joints leave little room to tilt the body:
                                 # shift = do the rest of the posture correction as a body
                                 # shift with the same CoG effect | clip = drop it
+  sit_torque_off_max_pitch_deg: 3   # sitting down on a roof steeper than this (estimated
+                              # pitch): the feet stay put and the robot holds its stance, torque
+                              # ON (the sitting pose pushes the feet out and drops the body: 35
+                              # mm downhill on 2/12; torque off lets it slide); up to it: the
+                              # sitting pose, then torque off. The operator's disarm always cuts
+                              # the torque (the emergency stop).
+  sit_in_place_drop_mm: 0     # ... and lowers the body by up to this much (tilt relaxed, CoG kept):
+                              # every joint motion on a steep roof lets the feet slip (sim,
+                              # 7/12: 0 mm -> ~1 mm, 38 mm -> ~9 mm; docs/method.md), so 0: hold
 
 gait:
   type: tripod            # tripod | wave | ripple
@@ -182,6 +191,10 @@ posture:
                           #   the body AND moves the CoG uphill) | body: about the body origin
   derivative_cutoff_hz: 5 # first-order low-pass on de/dt
   max_rate_dps: 30        # slew limit of the compensation angles
+  hold_deadband_deg: 1.0  # standing still, the compensation changes only once its target is
+                          # this far from what is applied: IMU noise through the posture loop
+                          # dithers the joints by a servo step (1 deg), and every dither lets
+                          # the feet creep down a steep roof (7/12: 35 mm in 8 s; docs/method.md)
 
 attitude:
   # Mahony filter on accel + gyro (+ mag for yaw), firmware_py/attitude.py.
@@ -199,8 +212,26 @@ attitude:
 # Safety supervisor (firmware_py/supervisor.py): thresholds for hold / crouch /
 # sit / disarm decisions. Tilt = the larger of |pitch| and |roll| of the body.
 supervisor:
-  tilt_crouch_deg: 30     # hold and crouch above this (clears when back below)
-  tilt_sit_deg: 40        # sit down and latch above this
+  # Tipping is judged against the support, not gravity (firmware_py/slope.py): the body's
+  # tilt relative to the plane through the stance feet, and the stability margin below.
+  tilt_crouch_deg: 30     # body vs support plane: hold and crouch above this (clears below)
+  tilt_sit_deg: 40        # body vs support plane: sit down and latch above this
+  # The support plane against gravity is the estimated roof pitch.
+  rated_pitch_deg: 35     # rated roof pitch: 8/12 (33.7 deg) + 1.3 deg for the pitch
+                          # estimate's error (IMU misalignment and bias: an 8/12 roof reads
+                          # 33-35 deg in the sim). PROVISIONAL until `hexapod experiment
+                          # envelope` measures it. Beyond it fault "slope": no walking
+                          # downhill, no stand-up; standing, uphill, along the contour go on
+  slope_sit_deg: 45       # support steeper than this is no roof to stand on (tipping over,
+                          # falling): sit down (in place) and latch "tilt"
+  # Slip (firmware_py/slip.py): the IMU's acceleration down the fall line against the
+  # gait's twist, through a velocity filter; its downhill residual, integrated over a leaky
+  # window, above slip_distance_mm latches "slip" (HOLD: stop walking, feet held).
+  slip_tau_s: 0.2         # velocity filter: follows the commanded twist at this time constant
+  slip_bias_s: 1.0        # the acceleration's slow mean (attitude error, filter lag) is removed
+  slip_window_s: 0.5      # leaky window of the residual downhill travel
+  slip_distance_mm: 80    # walking: fault above this (normal walks: <= 62 mm; docs/method.md)
+  slip_distance_still_mm: 15  # standing still (gait stopped 2 s): fault above this
   margin_min_mm: 0        # stability margin below this ...
   margin_ticks: 5         # ... for this many ticks in a row: hold (latched)
   ik_fault_ticks: 5       # IK unreachable / at a joint limit this many ticks: hold (latched)

@@ -226,12 +226,19 @@ def _posture_target(p: "ControllerParams", s: "ControllerState", feet: np.ndarra
 
 
 def _limited_pose(p: "ControllerParams", s: "ControllerState", drx: float, dry: float,
-                  dt: float, box: bool) -> BodyPose:
+                  dt: float, box: bool, quiet: bool) -> BodyPose:
     """The posture target inside the walking box, slewed from last tick's tilt; with
-    ``shift`` overflow the rest as a body translation."""
+    ``shift`` overflow the rest as a body translation. ``quiet`` (standing still,
+    posture control on): the pose changes only once the target is more than
+    ``posture.hold_deadband_deg`` from it -- IMU noise through the posture loop
+    would otherwise dither the joints by a servo step, and on a steep roof every
+    joint motion lets the feet slip downhill."""
     pose = s.pose
     rx0, ry0 = pose.tilt_rx, pose.tilt_ry
     trx, try_ = drx, dry
+    db = p.cfg.posture.hold_deadband
+    if quiet and abs(trx - rx0) <= db and abs(try_ - ry0) <= db:
+        return pose
     if box:
         rx_lo, rx_hi, ry_lo, ry_hi = p.comp_box(s.gp)
         trx = min(rx_hi, max(rx_lo, trx))
@@ -277,9 +284,17 @@ def _back_off(p: "ControllerParams", s: "ControllerState", feet: np.ndarray, sta
     return (backed,) + best
 
 
+def holds(p: "ControllerParams", s: "ControllerState", feet: np.ndarray, stance: np.ndarray,
+          pose: BodyPose, park: float = 1.0) -> bool:
+    """Every supporting leg can hold its foothold (``feet``, nominal frame) at ``pose``."""
+    ik = kinematics.legs_ik(p.cfg, posed_feet(feet, pose, s.pivot, s.gp, park))
+    return bool((ik.reachable & ik.in_limits)[stance].all())
+
+
 def pose_stage(p: "ControllerParams", s: "ControllerState", feet: np.ndarray, stance: np.ndarray,
                R: np.ndarray, dt: float,
-               posture_on: bool, box: bool = False, park: float = 1.0) -> Motion:
+               posture_on: bool, box: bool = False, park: float = 1.0,
+               hold: bool = False) -> Motion:
     """Posture compensation + limits + body-pose IK + stability margin (see module doc).
 
     feet, stance -- the footholds stage's output (nominal body frame)
@@ -289,17 +304,31 @@ def pose_stage(p: "ControllerParams", s: "ControllerState", feet: np.ndarray, st
                     the posture slew rate), so the swing legs keep their lift headroom;
                     standing still only the supporting legs limit it (back-off)
     park         -- five-leg parked-foot blend (``posed_feet``)
+    hold         -- keep last tick's pose as it is, no posture update (a supervisor
+                    HOLD or SIT: on a steep roof every joint motion lets the feet slip)
     ``s.pose`` is the pose applied last tick on entry and this tick's on return.
     """
     s.stance = stance
-    drx, dry = _posture_target(p, s, feet, stance, R, dt, posture_on)
-    pose = _limited_pose(p, s, drx, dry, dt, box)
+    prev = s.pose
+    if hold:
+        pose = prev
+    else:
+        drx, dry = _posture_target(p, s, feet, stance, R, dt, posture_on)
+        pose = _limited_pose(p, s, drx, dry, dt, box, posture_on and not box)
     feet_cmd = posed_feet(feet, pose, s.pivot, s.gp, park) if pose != NEUTRAL else feet
     ik = kinematics.legs_ik(p.cfg, feet_cmd)
     ok = ik.reachable & ik.in_limits
     # A swing foot clamped at a joint limit only rises less; the fault that
     # matters is a supporting leg that cannot hold its foothold.
     ik_ok = bool(ok[stance].all())
+    if not ik_ok and not box and pose != prev:
+        # standing still: keep last tick's pose if the legs still hold it (a back-off
+        # bisected anew every tick dithers the joints, and the feet creep downhill)
+        fk = posed_feet(feet, prev, s.pivot, s.gp, park)
+        ik_p = kinematics.legs_ik(p.cfg, fk)
+        ok_p = ik_p.reachable & ik_p.in_limits
+        if ok_p[stance].all():
+            pose, feet_cmd, ik, ok, ik_ok = prev, fk, ik_p, ok_p, True
     if not ik_ok and pose.compensating:
         pose, feet_cmd, ik, ok = _back_off(p, s, feet, stance, pose, park)
         ik_ok = bool(ok[stance].all())

@@ -275,6 +275,10 @@ class LoopConfig:
     imu_stale: float = setting("imu_stale_s", Num(gt=0, hi=0.5), 0.1)
     compensation_overflow: str = setting("compensation_overflow", Str(("clip", "shift")),
                                          "shift")                  # see body_pose.py
+    # sitting down on a roof steeper than this: in place, torque kept (modes.py)
+    sit_torque_off_max_pitch: float = setting("sit_torque_off_max_pitch_deg", Num(lo=0, hi=60),
+                                              3.0, scale=DEG)
+    sit_in_place_drop: float = setting("sit_in_place_drop_mm", Num(lo=0, hi=200), 0.0, scale=MM)
 
 
 @dataclass(frozen=True)
@@ -343,8 +347,19 @@ class SimConfig:
 @dataclass(frozen=True)
 class SupervisorConfig:
     """Fault thresholds (firmware_py/supervisor.py); SI units."""
+    # body tilt relative to the support plane (the stance feet; slope.py)
     tilt_crouch: float = setting("tilt_crouch_deg", Num(gt=0, hi=60), 30.0, scale=DEG)
     tilt_sit: float = setting("tilt_sit_deg", Num(gt=0, hi=60), 40.0, scale=DEG)
+    # the support plane against gravity: the estimated roof pitch (slope.py)
+    rated_pitch: float = setting("rated_pitch_deg", Num(gt=0, hi=60), 35.0, scale=DEG)
+    slope_sit: float = setting("slope_sit_deg", Num(gt=0, hi=80), 45.0, scale=DEG)
+    # slip detection (slip.py): velocity filter time constant, residual travel window, limit
+    slip_tau: float = setting("slip_tau_s", Num(gt=0, hi=10), 0.2)
+    slip_bias: float = setting("slip_bias_s", Num(gt=0, hi=60), 1.0)
+    slip_window: float = setting("slip_window_s", Num(gt=0, hi=10), 0.5)
+    slip_distance: float = setting("slip_distance_mm", Num(gt=0, hi=1000), 80.0, scale=MM)
+    slip_distance_still: float = setting("slip_distance_still_mm", Num(gt=0, hi=1000), 15.0,
+                                         scale=MM)
     margin_min: float = setting("margin_min_mm", Num(lo=-100, hi=200), 0.0, scale=MM)
     margin_ticks: int = setting("margin_ticks", Int(lo=1, hi=100), 5)
     ik_fault_ticks: int = setting("ik_fault_ticks", Int(lo=1, hi=100), 5)
@@ -384,6 +399,9 @@ class PostureConfig:
     pivot: str = setting("pivot", Str(("ground", "body")), "ground")
     derivative_cutoff_hz: float = setting("derivative_cutoff_hz", Num(gt=0, hi=1000), 5.0)
     max_rate: float = setting("max_rate_dps", Num(gt=0, hi=1000), 30.0, scale=DEG)  # rad/s
+    # standing still: the applied compensation follows its target only once it is this
+    # far off (body_pose.py: joint dither lets the feet creep down a steep roof)
+    hold_deadband: float = setting("hold_deadband_deg", Num(lo=0, hi=10), 1.0, scale=DEG)
 
 
 @dataclass(frozen=True)

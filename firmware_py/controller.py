@@ -48,7 +48,8 @@ from typing import Any, NamedTuple, Optional, Tuple
 
 import numpy as np
 
-from . import attitude, body_pose, footholds, gait, kinematics, modes, posture, supervisor
+from . import attitude, body_pose, footholds, gait, kinematics, modes, posture, slip, slope
+from . import supervisor
 from . import touchdown
 from .commands import Command
 from .estimate import Estimate, estimate
@@ -149,7 +150,9 @@ class ControllerState:
                  "heading_ref",
                  "post", "pose", "pivot", "stance",              # body pose
                  "margin", "ik_ok", "q_cmd",                     # output
-                 "track_bad")                                    # read-back tracking
+                 "track_bad",                                    # read-back tracking
+                 "support", "sit_hold", "sit_pose",              # slope.py, sitting
+                 "slip")                                         # slip.py
 
     def __init__(self, params: ControllerParams, q_initial: Optional[np.ndarray] = None,
                  source: Optional[footholds.FootholdSource] = None):
@@ -184,11 +187,15 @@ class ControllerState:
         self.margin = float("inf")
         self.ik_ok = True
         self.track_bad = np.zeros(6, int)        # consecutive off-target read-backs per leg
+        self.support = slope.LEVEL               # last tick's support plane (slope.py)
+        self.sit_hold: Optional[bool] = None     # sitting: in place, torque kept (modes.py)
+        self.sit_pose: Optional[body_pose.BodyPose] = None   # ... from this pose
+        self.slip = slip.SlipState()
 
     #: the slots that hold mutable objects (each has ``copy()``); every other slot holds
     #: an immutable value or the shared, read-only params (tests/test_state_convention.py)
     MUTABLE = ("att", "sup", "ramp", "five", "gs", "td", "footholds", "source_dz", "post",
-               "stance", "q_cmd", "track_bad")
+               "stance", "q_cmd", "track_bad", "slip")
 
     def copy(self) -> "ControllerState":
         """An independent copy (the params are shared: they are read-only)."""
@@ -228,14 +235,41 @@ def _command(s: ControllerState, command: Optional[Command],
     return cmd.vx, cmd.vy, cmd.yaw_rate, False
 
 
+def _support(s: ControllerState, up) -> slope.Support:
+    """The support plane (``slope.py``) of last tick's stance feet and body pose; off the
+    feet the body is parallel to it. ``up``: the world's z in the body frame (``R[2]``)."""
+    if s.mode in (DISARMED, CALIBRATING, STANDING_UP):
+        return slope.support(up, slope.E_Z, 0.0, 0.0)
+    n = slope.E_Z         # the plane gait: every stance foot on the nominal plane
+    if s.source_dz is not None or s.params.cfg.touchdown.enabled:
+        n = slope.support_normal(footholds.frozen(s, s.gs.feet), s.stance)
+    pose = s.pose
+    return slope.support(up, n, pose.tilt_rx, pose.tilt_ry)
+
+
 def _supervise(s: ControllerState, est: Estimate, sample: Sample,
                expired: bool) -> supervisor.Decision:
     """Supervise stage (margin and IK flags are from the previous tick)."""
     mode = s.mode
+    sup = s.support = _support(s, est.rotation[2].tolist())
+    on_feet = mode in ON_FEET
+    slid = False
+    if on_feet and est.valid:
+        imu = sample.imu
+        gs, sl = s.gs, s.slip
+        moving = gs.active or s.pose != sl.pose
+        sl.pose = s.pose
+        slid = slip.update(s.params.cfg.supervisor, sl, None if imu is None else imu.accel,
+                           gs.vx, gs.vy, moving, sup.fall_line, s.params.cfg.dt)
+    elif s.slip.active:
+        slip.reset(s.slip)
+    # positional, in the field order of Observation (cheaper than keywords, every tick):
+    # imu_ok, bus_ok, attitude_valid, pitch, roll, support_tilt, slope, sliding, slip,
+    # on_feet, margin, ik_ok, voltage, command_expired, failed_leg
     obs = supervisor.Observation(
-        imu_ok=est.imu_ok, bus_ok=sample.bus_ok, attitude_valid=est.valid, pitch=est.pitch,
-        roll=est.roll, on_feet=mode in ON_FEET, margin=s.margin, ik_ok=s.ik_ok,
-        voltage=sample.voltage, command_expired=expired and mode == WALKING, failed_leg=-1)
+        est.imu_ok, sample.bus_ok, est.valid, est.pitch, est.roll, sup.tilt, sup.pitch, slid,
+        s.slip.dist, on_feet, s.margin, s.ik_ok, sample.voltage,
+        expired and mode == WALKING, -1)
     dec = supervisor.supervise(s.params.cfg.supervisor, s.sup, obs)
     s.decision = dec
     modes.apply_decision(s, dec)
@@ -291,6 +325,9 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
     dec = _supervise(s, est, sample, expired)
     if dec.action != supervisor.NONE:
         vx = vy = wz = 0.0
+    elif "slope" in dec.faults:
+        # beyond the rated pitch: no walking downhill (the rest of the walk stays)
+        vx, vy = slope.without_downhill(s.support, vx, vy)
 
     # Bus down (the last write failed): hold everything -- targets, gait phase,
     # ramps -- until it is back. The servos keep their last targets on their own;

@@ -45,7 +45,8 @@ from typing import TYPE_CHECKING, Callable, Dict, NamedTuple, Optional, Tuple
 
 import numpy as np
 
-from . import attitude, body_pose, footholds, gait, kinematics, posture, supervisor, touchdown
+from . import (attitude, body_pose, footholds, gait, kinematics, posture, stability, supervisor,
+               touchdown)
 from .commands import Command
 
 if TYPE_CHECKING:     # annotations only: the controller imports this module
@@ -59,6 +60,7 @@ ON_FEET = (READY, WALKING, FIVE_LEG_TRANSITION)
 STOOD = (STANDING_UP, READY, WALKING, FIVE_LEG_TRANSITION)   # torque on, not sitting down
 ANY = "*"
 CROUCH_RATE = 0.02      # m/s, body lowering / raising speed for a crouch
+SIT_RATE = 0.06         # m/s, body lowering sitting in place (quick: joint motion lets feet slip)
 SHIFT_TIME = 1.0        # s, five-leg transition: body shift, then leg lift (each)
 
 #: (mode, event) -> next mode; ``ANY`` matches every mode. An event with no row for
@@ -170,6 +172,8 @@ def _enter_standing_up(s: "ControllerState", leg: int) -> None:
 
 def _enter_sitting(s: "ControllerState", leg: int) -> None:
     s.ramp.T = 0.0
+    s.sit_hold = None
+    s.sit_pose = None
 
 
 def _enter_ready_from_ramp(s: "ControllerState", leg: int) -> None:
@@ -273,10 +277,10 @@ def _calibrating(s: "ControllerState", ti: TickInput) -> Motion:
         sup = s.sup
         pending = [n for n, bad in (("battery", sup.battery_bad), ("imu", sup.imu_bad),
                                     ("bus", sup.bus_bad)) if bad > 0]
-        if ti.decision.action != supervisor.NONE or pending:
-            # a fault is active as the filter converges (tilted too far, a latched
-            # fault the SIT handling has not disarmed yet), or one is building up (a
-            # low voltage not yet low for battery_ticks): no stand-up
+        if ti.decision.action != supervisor.NONE or pending or "slope" in ti.decision.faults:
+            # a fault is active as the filter converges (a roof beyond the rated
+            # pitch, a latched fault the SIT handling has not disarmed yet), or one is
+            # building up (a low voltage not yet low for battery_ticks): no stand-up
             s.sup.latch("stand_up", "stand-up refused, faults active: %s"
                         % (", ".join(list(ti.decision.faults) + ["%s (pending)" % n
                                                                  for n in pending])
@@ -311,8 +315,19 @@ def _sitting(s: "ControllerState", ti: TickInput) -> Motion:
     # from where the legs are); no more probing, the offsets stay as they are
     touchdown.stop_search(s.td)
     if s.gs.active and not (p.cfg.touchdown.stop_on_missing and s.td.missing.any()):
+        # the pose as it was while walking (the posture target, no longer boxed, would
+        # tilt the body in during the last steps: joint motion, the feet slip)
         feet, stance = footholds.gait_step(s, 0.0, 0.0, 0.0, dt)
         feet = footholds.touchdown_frozen(s, feet)
+        return body_pose.pose_stage(p, s, feet, stance, ti.rotation, dt, posture_on=False,
+                                    park=_park(s), hold=True)
+    elif s.sit_hold is None:
+        # the gait has stopped: how to sit (once, so it cannot flip half way down)
+        s.sit_hold = s.support.pitch > p.cfg.loop.sit_torque_off_max_pitch
+        s.sit_pose = s.pose
+        return Motion(None)
+    elif s.sit_hold:
+        return _sit_in_place(s, ti.rotation, dt)
     elif s.pose.moved:
         # relax the posture target; the body-pose stage slews tilt and shift after it
         posture.posture_relax(p.cfg.posture, s.post, dt)
@@ -328,6 +343,48 @@ def _sitting(s: "ControllerState", ti: TickInput) -> Motion:
         return Motion(targets)
     return body_pose.pose_stage(p, s, feet, stance, ti.rotation, dt, posture_on=False,
                                 park=_park(s))
+
+
+def _sit_in_place(s: "ControllerState", R: np.ndarray, dt: float) -> Motion:
+    """Sitting on a roof steeper than ``loop.sit_torque_off_max_pitch_deg``.
+
+    The feet stay where they are and the torque stays on. With
+    ``loop.sit_in_place_drop_mm`` 0 (default) nothing else moves either: the robot
+    holds its stance. Above 0 the posture tilt is relaxed toward zero, with a body
+    shift that keeps the CoG where the tilt had put it (``equivalent_shift``:
+    relaxing the tilt alone would swing the CoG back downhill), and the body is
+    lowered along the support normal (``BodyPose.crouch``) by up to that much --
+    each step only if every supporting leg can follow it. Every joint motion on a
+    steep roof lets the feet slip (the sim: ~15 mm per second of motion on 7/12,
+    docs/method.md "Safe actions on a roof"), hence the default. Dropping the
+    torque or pushing the feet out to the sitting pose slides the robot; only the
+    operator's ``disarm`` (the emergency stop) turns the torque off.
+    """
+    p = s.params
+    feet = footholds.frozen(s, s.gs.feet)
+    stance = gait.stance_mask(s.gp, s.gs)
+    park = _park(s)
+    drop = p.cfg.loop.sit_in_place_drop
+    pose = s.pose
+    if drop > 0.0:
+        start = s.sit_pose if s.sit_pose is not None else pose
+        step = p.cfg.posture.max_rate * dt
+        rx = pose.tilt_rx - max(-step, min(step, pose.tilt_rx))
+        ry = pose.tilt_ry - max(-step, min(step, pose.tilt_ry))
+        sx, sy = body_pose.equivalent_shift(p.cog, s.pivot, start.tilt_rx, start.tilt_ry, rx, ry)
+        relaxed = pose.with_posture(rx, ry, start.shift_x + sx, start.shift_y + sy)
+        target = min(start.crouch + drop,
+                     max(0.0, -float(p.feet_stand[0, 2]) - p.cfg.loop.sit_ride_height))
+        lowered = relaxed._replace(crouch=min(target, pose.crouch + SIT_RATE * dt))
+        for trial in (lowered, relaxed, pose._replace(crouch=lowered.crouch)):
+            if trial != pose and body_pose.holds(p, s, feet, stance, trial, park):
+                s.pose = trial
+                break
+    feet_cmd = body_pose.posed_feet(feet, s.pose, s.pivot, s.gp, park)
+    ik = kinematics.legs_ik(p.cfg, feet_cmd)
+    s.stance = stance
+    margin = stability.stability_margin(feet_cmd, stance, R, p.cog)
+    return Motion(ik.angles, True, margin, bool((ik.reachable & ik.in_limits)[stance].all()))
 
 
 def heading_hold(s: "ControllerState", vx: float, vy: float, wz: float) -> float:
@@ -384,13 +441,36 @@ def _on_feet(s: "ControllerState", ti: TickInput) -> Motion:
         if s.mode == WALKING and not s.gs.active:
             transition(s, "stopped")
         box = want or s.gs.active
-    target = p.cfg.loop.crouch_drop if dec.action == supervisor.CROUCH else 0.0
+    drop = p.cfg.loop.crouch_drop
+    target = drop if dec.action == supervisor.CROUCH else 0.0
+    if target != s.pose.crouch:             # (rare: the crouch seldom moves)
+        _crouch_toward(s, feet, stance, target, dt, box)
+    # held (HOLD / CROUCH) and stopped: the pose stays as it is -- no tilt-in of the
+    # standing compensation, no joint motion but the crouch (the feet would slip)
+    held = dec.action >= supervisor.HOLD and not box
+    return body_pose.pose_stage(p, s, feet, stance, ti.rotation, dt, posture_on=True, box=box,
+                                park=_park(s), hold=held)
+
+
+def _crouch_toward(s: "ControllerState", feet: np.ndarray, stance: np.ndarray, target: float,
+                   dt: float, walking: bool) -> None:
+    """Move the crouch (body lowered along the support normal, feet fixed) toward
+    ``target`` at ``CROUCH_RATE``.
+
+    Standing, the body is lowered only if every supporting leg can follow all the
+    way down at the present tilt: lowering further would make the pose stage back
+    the tilt off, which swings the CoG back downhill, and a crouch the legs stop
+    after a fraction of a millimetre is joint motion for nothing (on a steep roof
+    every joint motion lets the feet slip).
+    """
     c = s.pose.crouch
     c_new = c + max(-CROUCH_RATE * dt, min(CROUCH_RATE * dt, target - c))
-    if c_new != c:                          # (rare: _replace is slow, the crouch seldom moves)
-        s.pose = s.pose._replace(crouch=c_new)
-    return body_pose.pose_stage(p, s, feet, stance, ti.rotation, dt, posture_on=True, box=box,
-                                park=_park(s))
+    if c_new == c:                          # (rare: _replace is slow, the crouch seldom moves)
+        return
+    if c_new > c and not walking and not body_pose.holds(
+            s.params, s, feet, stance, s.pose._replace(crouch=target), _park(s)):
+        return
+    s.pose = s.pose._replace(crouch=c_new)
 
 
 def _five_leg(s: "ControllerState", ti: TickInput) -> Motion:

@@ -18,8 +18,14 @@ Faults (name: trigger -> action, latched?)
     bus           N consecutive servo-bus write failures    -> HOLD,   latched
                   (not DISARM: the servos hold their last targets on their own; a
                   torque-off sent when the link comes back would drop the robot)
-    tilt          max(|pitch|, |roll|) > tilt_sit           -> SIT,    latched
-    tilt_high     max(|pitch|, |roll|) > tilt_crouch        -> CROUCH, clears below
+    tilt          body tilt against the support plane > tilt_sit, or the support
+                  plane against gravity > slope_sit (slope.py) -> SIT,    latched
+    tilt_high     body tilt against the support plane > tilt_crouch -> CROUCH, clears below
+    slope         estimated roof pitch > rated_pitch (slope.py) -> no downhill walking
+                  (the controller removes the twist's downhill part; standing,
+                  uphill and along the contour go on; no stand-up), clears below
+    slip          the body slides down the roof (slip.py: IMU against the gait's
+                  twist, residual downhill travel > slip_distance(_still)) -> HOLD, latched
     margin        stability margin < margin_min, N ticks    -> HOLD,   latched
     ik            IK unreachable / joint limit, N ticks     -> HOLD,   latched
     battery       voltage < battery_low for N ticks         -> SIT,    latched
@@ -45,7 +51,7 @@ when the observation says the attitude is valid / the robot is on its feet.
 ``five_leg`` carries the leg marked failed (-1: none).
 """
 import math
-from typing import Dict, NamedTuple, Optional, Tuple
+from typing import Dict, List, NamedTuple, Optional, Tuple
 
 from .config import SupervisorConfig
 
@@ -62,6 +68,8 @@ FAULT_ACTION = {
     "foothold": HOLD,
     "contacts": HOLD,
     "footholds": HOLD,
+    "slope": NONE,         # the controller removes the downhill walk (slope.py)
+    "slip": HOLD,
 }
 
 
@@ -69,8 +77,12 @@ class Observation(NamedTuple):
     imu_ok: bool = True
     bus_ok: bool = True
     attitude_valid: bool = False        # tilt is meaningful (filter initialised/converged)
-    pitch: float = 0.0                  # rad (rx)
+    pitch: float = 0.0                  # rad (rx), body vs gravity (telemetry only)
     roll: float = 0.0                   # rad (ry)
+    support_tilt: float = 0.0           # rad, body vs the support plane (slope.py)
+    slope: float = 0.0                  # rad, support plane vs gravity: the roof pitch
+    sliding: bool = False               # slip.py: the residual downhill travel is too far
+    slip: float = 0.0                   # m, that travel (the fault's reason)
     on_feet: bool = False               # standing or walking: margin and IK are meaningful
     margin: float = float("inf")        # m, stability margin
     ik_ok: bool = True
@@ -146,9 +158,25 @@ def _battery(p: SupervisorConfig, s: SupervisorState, voltage: Optional[float]) 
     return False
 
 
+def _tilt(p: SupervisorConfig, s: SupervisorState, obs: Observation,
+          transient: List[str]) -> None:
+    """Tipping against the support plane; the roof pitch against the rating."""
+    tilt = obs.support_tilt
+    if tilt > p.tilt_sit:
+        s.latch("tilt", "body tilted %.1f deg against its feet > %.1f"
+                % (math.degrees(tilt), math.degrees(p.tilt_sit)))
+    elif obs.slope > p.slope_sit:
+        s.latch("tilt", "support plane %.1f deg against gravity > %.1f: tipping or falling"
+                % (math.degrees(obs.slope), math.degrees(p.slope_sit)))
+    elif tilt > p.tilt_crouch:
+        transient.append("tilt_high")
+    if obs.slope > p.rated_pitch:
+        transient.append("slope")
+
+
 def supervise(p: SupervisorConfig, s: SupervisorState, obs: Observation) -> Decision:
     """The decision for this tick; counters and latched faults are updated in ``s``."""
-    transient = []
+    transient: List[str] = []
     s.imu_bad = 0 if obs.imu_ok else s.imu_bad + 1
     if s.imu_bad >= p.imu_fault_ticks:
         s.latch("imu", "%d consecutive IMU failures" % s.imu_bad)
@@ -156,11 +184,10 @@ def supervise(p: SupervisorConfig, s: SupervisorState, obs: Observation) -> Deci
     if s.bus_bad >= p.bus_fault_ticks:
         s.latch("bus", "%d consecutive servo-bus failures" % s.bus_bad)
     if obs.attitude_valid:
-        tilt = max(abs(obs.pitch), abs(obs.roll))
-        if tilt > p.tilt_sit:
-            s.latch("tilt", "tilt %.1f deg > %.1f" % (math.degrees(tilt), math.degrees(p.tilt_sit)))
-        elif tilt > p.tilt_crouch:
-            transient.append("tilt_high")
+        _tilt(p, s, obs, transient)
+    if obs.sliding:
+        s.latch("slip", "sliding down the roof: %.0f mm of downhill travel the gait does not "
+                "explain (slip.py)" % (obs.slip * 1e3))
     if obs.on_feet:
         s.margin_bad = s.margin_bad + 1 if obs.margin < p.margin_min else 0
         if s.margin_bad >= p.margin_ticks:

@@ -122,10 +122,16 @@ def test_taller_stance_lets_posture_control_work_while_walking(robot):
 
 
 @pytest.mark.slow
-def test_stand_up_from_sitting_walk_and_sit_down_on_a_roof(robot):
-    sim = SimHal(robot, terrain="pitch-4/12", seed=0, realism=True, initial="sitting")
+@pytest.mark.parametrize("terrain", ["flat", "pitch-4/12"])
+def test_stand_up_from_sitting_walk_and_sit_down(robot, terrain):
+    """On flat ground the sit ends in the sitting pose, torque off. On a roof (issue 11)
+    it sits in place: the sitting pose pushes the feet out and drops the body (61 mm
+    downhill on 4/12) and torque off lets it slide, so the feet stay and the torque
+    stays on (loop.sit_torque_off_max_pitch_deg)."""
+    sim = SimHal(robot, terrain=terrain, seed=0, realism=True, initial="sitting")
     q0 = sim.hal.servos.read_joint_positions()
     states, _targets = [], []
+    feet_at_sit = []
     writes = []
     real_write = sim.hal.servos.write_joint_targets
 
@@ -136,10 +142,23 @@ def test_stand_up_from_sitting_walk_and_sit_down_on_a_roof(robot):
 
     def source(t):
         return Command(vy=0.1) if t < 3.0 else Command(mode="sit")
-    st = loop.run(sim.hal, robot, source, 15.0, on_tick=lambda r, s: states.append(r.state))
+
+    def on_tick(r, s):
+        states.append(r.state)
+        if r.state == "sitting" and not r.gait_active:
+            feet_at_sit.append(r.t)
+            if len(feet_at_sit) == 30:      # the steps finished, the last foot down 0.3 s
+                feet_at_sit.append(sim.truth.foot_positions().copy())
+    st = loop.run(sim.hal, robot, source, 15.0 if terrain == "flat" else 8.0, on_tick=on_tick)
     order = [x for i, x in enumerate(states) if i == 0 or states[i - 1] != x]
-    assert order == ["calibrating", "standing_up", "ready", "walking", "sitting", "disarmed"]
     assert not sim.truth.fallen() and not st.faults
+    if terrain != "flat":
+        assert order == ["calibrating", "standing_up", "ready", "walking", "sitting"]
+        assert st.final_state == "sitting"
+        moved = np.linalg.norm(sim.truth.foot_positions() - feet_at_sit[30], axis=1)
+        assert moved.max() < 0.005, moved
+        return
+    assert order == ["calibrating", "standing_up", "ready", "walking", "sitting", "disarmed"]
     q = np.array(writes)
     # the stand-up ramp starts from the read-back joints (bus resolution 1 deg) ...
     assert np.abs(q[0] - q0).max() <= math.radians(1.0) + 1e-9

@@ -202,9 +202,10 @@ def _read_back(s, k):
     return np.array(s.q_cmd) if k % 25 == 0 else None
 
 
-def _scripted_run(cfg, ticks, tilt_from=1000, tilt_to=1700, battery_lost=1800):
-    """Arm, walk, a 33 deg tilt (crouch), a foot that lands early (ground higher), a
-    lost battery reading, a failed leg: every branch that reads a setting."""
+def _scripted_run(cfg, ticks, tilt_from=1000, tilt_to=1700, battery_lost=1800, tilt_deg=33.0):
+    """Arm, walk, a 33 deg tilt (a roof pitch beyond the rating), a foot that lands early
+    (ground higher), a lost battery reading, a failed leg: every branch that reads a
+    setting. ``tilt_deg`` 50: a support plane no roof has (sit down, in place)."""
     import math
     from hexapod.firmware_py import controller as ctl, gait
     from hexapod.firmware_py.commands import Command
@@ -213,7 +214,7 @@ def _scripted_run(cfg, ticks, tilt_from=1000, tilt_to=1700, battery_lost=1800):
     g = 9.80665
     for k in range(ticks):
         t = k * cfg.dt
-        th = math.radians(33.0) if tilt_from < k < tilt_to else 0.0
+        th = math.radians(tilt_deg) if tilt_from < k < tilt_to else 0.0
         u = gait.swing_progress(s.gp, s.gs)
         contacts = (u < 0) | (u > 0.7)            # swing feet touch down early
         smp = ctl.Sample(t=t, imu=ImuSample(t=t, accel=np.array([0.0, g * math.sin(th),
@@ -239,6 +240,7 @@ def test_every_controller_setting_is_read_when_the_controller_runs():
                                 attitude=dataclasses.replace(base.attitude, use_mag=True)))
     for cfg in arms:
         _scripted_run(_recording(cfg, log), 2600)
+    _scripted_run(_recording(base, log), 1400, tilt_deg=50.0)
     hc = loop.HalController(fake_hal(initial=np.zeros((6, 3))), _recording(base, log),
                             lambda t: None)
     hc.tick(0.0, 0.01)

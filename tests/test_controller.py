@@ -260,7 +260,13 @@ def test_a_second_failed_leg_sits_the_robot_down(robot):
     d.tick(Command(mode="fail_leg", leg=4, t=d.t))
     d.until("sitting", None, limit=10)
     assert "legs" in d.recs[-1].faults
-    d.until("disarmed", None, limit=2000)
+    # the five-leg compensation tilts the body ~8 deg against its feet while the (fixed)
+    # IMU says level: the support plane is ~8 deg steep, so the robot sits in place and
+    # keeps the torque on (sit_torque_off_max_pitch_deg); the operator's disarm drops it
+    d.tick(n=500)
+    assert d.recs[-1].state == "sitting" and d.recs[-1].torque
+    assert d.tick(Command(mode="disarm", t=d.t)).state == "disarmed"
+    assert not d.recs[-1].torque
 
 
 def test_re_arming_after_an_emergency_disarm_starts_clean(robot):

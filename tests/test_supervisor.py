@@ -32,7 +32,8 @@ def test_healthy_robot_may_walk(robot):
 @pytest.mark.parametrize("change,ticks,fault,action", [
     (dict(imu_ok=False), 4, "imu", sv.SIT),
     (dict(bus_ok=False), 2, "bus", sv.HOLD),
-    (dict(pitch=math.radians(45)), 1, "tilt", sv.SIT),
+    (dict(support_tilt=math.radians(45)), 1, "tilt", sv.SIT),
+    (dict(slope=math.radians(50)), 1, "tilt", sv.SIT),
     (dict(margin=-0.001), 3, "margin", sv.HOLD),
     (dict(ik_ok=False), 2, "ik", sv.HOLD),
     (dict(voltage=6.0), 3, "battery", sv.SIT),
@@ -59,12 +60,45 @@ def test_a_good_tick_resets_the_counters():
 
 
 def test_tilt_crouch_is_transient_and_ignored_without_attitude():
-    s, d = feed(OK._replace(roll=math.radians(33)), 1)
+    s, d = feed(OK._replace(support_tilt=math.radians(33)), 1)
     assert d.action == sv.CROUCH and d.latched == ()
     s, d = feed(OK, 1, s)
     assert d.action == sv.NONE
-    s, d = feed(OK._replace(attitude_valid=False, roll=math.radians(80)), 1)
+    s, d = feed(OK._replace(attitude_valid=False, support_tilt=math.radians(80),
+                            slope=math.radians(80)), 1)
     assert d.action == sv.NONE
+
+
+def test_tipping_is_judged_against_the_support_not_gravity():
+    """Issue 11: a body tilted 33 deg against gravity by a 33 deg roof under its feet
+    is no tipping robot (before: CROUCH, and the crouch slid it down the roof); the
+    same tilt against its own feet is."""
+    roof = math.radians(33.0)
+    on_roof = OK._replace(pitch=roof, slope=roof, support_tilt=0.0)
+    s, d = feed(on_roof, 50)
+    assert d.action == sv.NONE and d.faults == ()
+    # the posture compensation levels the body 11 deg toward gravity: still fine
+    s, d = feed(on_roof._replace(pitch=roof - math.radians(11), support_tilt=math.radians(11)), 5)
+    assert d.action == sv.NONE and d.faults == ()
+    # tilted against its feet (flat roof): crouch, then sit
+    s, d = feed(OK._replace(support_tilt=math.radians(33)), 1)
+    assert d.action == sv.CROUCH and "tilt_high" in d.faults
+    s, d = feed(OK._replace(support_tilt=math.radians(41)), 1)
+    assert d.action == sv.SIT and "tilt" in d.latched
+
+
+def test_slope_beyond_the_rating_is_its_own_transient_fault():
+    rated = P.rated_pitch
+    s, d = feed(OK._replace(slope=rated - math.radians(0.5)), 3)
+    assert d.faults == ()
+    s, d = feed(OK._replace(slope=rated + math.radians(0.5)), 3, s)
+    # not a stop: the controller removes only the downhill walk (slope.without_downhill)
+    assert d.faults == ("slope",) and d.action == sv.NONE and d.latched == ()
+    s, d = feed(OK._replace(slope=rated - math.radians(0.5)), 1, s)
+    assert d.faults == ()
+    # far beyond anything a roof robot stands on: tipping or falling
+    s, d = feed(OK._replace(slope=P.slope_sit + 0.01), 1, s)
+    assert d.action == sv.SIT and "tilt" in d.latched and "slope" in d.faults
 
 
 def test_margin_and_ik_only_count_on_feet():

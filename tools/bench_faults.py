@@ -241,20 +241,26 @@ def _imu_inf(cfg, tmp):
     return s.until(DISARMED, 15.0)
 
 
-@scenario("tip_over", "fake", "sit, then disarmed")
+def _sat_in_place(r: Any) -> bool:
+    """Sitting on a steep support: steps finished, feet held, torque on (modes.py)."""
+    return r.state == "sitting" and r.torque and not r.gait_active
+
+
+@scenario("tip_over", "fake", "sit in place, torque on (a 50 deg support)")
 def _tip(cfg, tmp):
     s = fake_session(cfg)
     s.arm()
     _tilt_imu(s.hal, 50.0)
-    return s.until(DISARMED, 15.0)
+    return s.until(lambda r: _sat_in_place(r) and "tilt" in r.faults, 15.0)
 
 
-@scenario("tilt_35_deg", "fake", "crouch, not walking")
-def _tilt35(cfg, tmp):
+@scenario("tilt_38_deg", "fake", "fault slope: the downhill walk stops, standing")
+def _tilt38(cfg, tmp):
     s = fake_session(cfg)
     s.arm()
-    _tilt_imu(s.hal, 35.0)
-    return s.until(lambda r: r.action == "crouch" and r.state == "ready", 10.0)
+    s.src.twist = (0.0, -0.05)          # walking down the roof (it rises along +y)
+    _tilt_imu(s.hal, 38.0)              # beyond the rated pitch (supervisor.rated_pitch_deg)
+    return s.until(lambda r: "slope" in r.faults and r.state == "ready", 10.0)
 
 
 @scenario("low_battery", "fake", "sit, then disarmed")
@@ -349,7 +355,7 @@ def _failleg(cfg, tmp):
     return s.until(lambda r: r.state == "ready" and r.failed_leg == 2, 15.0)
 
 
-@scenario("second_failed_leg", "fake", "sit, then disarmed")
+@scenario("second_failed_leg", "fake", "sit (in place: the five-leg tilt), torque on")
 def _failleg2(cfg, tmp):
     from hexapod.firmware_py.commands import Command
     s = fake_session(cfg)
@@ -357,7 +363,9 @@ def _failleg2(cfg, tmp):
     s.src.next = Command(mode="fail_leg", leg=2)
     s.until(lambda r: r.state == "ready" and r.failed_leg == 2, 15.0)
     s.src.next = Command(mode="fail_leg", leg=4)
-    return s.until(DISARMED, 20.0)
+    # the five-leg compensation tilts the body ~8 deg against its feet while the fake
+    # IMU stays level: the support is ~8 deg steep, so it sits in place (modes.py)
+    return s.until(lambda r: _sat_in_place(r) and "legs" in r.faults, 20.0)
 
 
 @scenario("servo_write_errors", "fake", "hold, targets frozen")

@@ -1,0 +1,96 @@
+"""Closed loop in MuJoCo, issue 11: the safe actions hold the roof.
+
+Standing still, a CROUCH and a SIT on a steep roof keep every foot where it is
+(ground truth: ``sim.truth.foot_positions``) and never move the body toward the
+eave; a rated roof (8/12) is stood up on. Before issue 11 a 7/12 roof slid the
+standing robot 51 mm in 20 s (posture-loop joint dither) and a SIT on it slid
+the body 107 mm (docs/method.md, "Safe actions on a roof").
+"""
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+from hexapod.sim_hal import SimHal  # noqa: E402
+
+from hexapod.firmware_py.commands import Command  # noqa: E402
+from hexapod.firmware_py.service import loop  # noqa: E402
+
+
+def _uphill(terrain):
+    rise = float(terrain.split("-")[1].split("/")[0])
+    th = math.atan2(rise, 12.0)
+    return np.array([0.0, math.cos(th), math.sin(th)])    # the roofs rise along +y
+
+
+def _run(cfg, terrain, seconds, action=None, at=1.5, initial="standing"):
+    """Stand on ``terrain``; ``at`` s after ready force ``action`` (crouch | sit); return
+    the records from then on and the true feet / body when it was forced and at the end."""
+    sim = SimHal(cfg, terrain=terrain, seed=0, realism=True, initial=initial)
+    out = {"recs": [], "all": [], "t0": None}
+
+    def on_tick(rec, state):
+        if out["t0"] is None and rec.state == "ready":
+            out["t0"] = rec.t
+        if out["t0"] is None:
+            return
+        out["all"].append(rec)
+        if rec.t - out["t0"] < at:
+            return
+        if "feet0" not in out:
+            out["feet0"] = sim.truth.foot_positions().copy()
+            out["body0"] = sim.truth.body_position().copy()
+            if action == "crouch":
+                # what a tilt_high fault does (CROUCH), held for the whole run
+                state.sup.latch("tilt_high", "forced by the test")
+        out["recs"].append(rec)
+
+    def source(t):
+        return Command(mode="sit") if action == "sit" and t >= at else Command()
+    stats = loop.run(sim.hal, cfg, source, seconds, on_tick=on_tick)
+    up = _uphill(terrain)
+    out["stats"] = stats
+    out["feet_moved"] = np.linalg.norm(sim.truth.foot_positions() - out["feet0"], axis=1)
+    out["downhill"] = -float((sim.truth.body_position() - out["body0"]) @ up)
+    out["fallen"] = sim.truth.fallen()
+    return out
+
+
+@pytest.mark.slow
+def test_stands_20_s_on_a_7_12_roof_without_sliding_or_sitting(robot):
+    """From 1.5 s after ready: the posture compensation's tilt-in (~11 deg in ~0.9 s)
+    itself lets the feet slip ~13 mm on 7/12 (docs/method.md); then the stance is quiet."""
+    res = _run(robot, "pitch-7/12", 21.5, at=1.5)
+    states = {r.state for r in res["all"]}
+    assert states == {"ready"}, states
+    faults = set().union(*(r.faults for r in res["all"]))
+    assert not faults, faults                     # before: tilt_high (30.3 deg > 30)
+    assert not res["fallen"]
+    assert res["downhill"] < 0.010, res["downhill"]          # before: 51 mm
+    assert res["feet_moved"].max() < 0.010, res["feet_moved"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("action", ["crouch", "sit"])
+def test_a_forced_safe_action_on_an_8_12_roof_leaves_the_feet_where_they_were(robot, action):
+    res = _run(robot, "pitch-8/12", 4.5, action=action)
+    recs = res["recs"]
+    assert recs[-1].action == ("crouch" if action == "crouch" else "none")
+    assert recs[-1].state == ("ready" if action == "crouch" else "sitting")
+    assert all(r.torque for r in recs)            # sitting on a steep roof: torque kept
+    assert not res["fallen"]
+    assert res["feet_moved"].max() < 0.005, res["feet_moved"]
+    assert res["downhill"] < 0.005, res["downhill"]
+
+
+@pytest.mark.slow
+def test_stands_up_from_sitting_on_a_rated_8_12_roof(robot):
+    """Issue 11: the stand-up was refused on 7/12 and 8/12 (world tilt > tilt_crouch_deg);
+    the roof pitch is checked against the rating (8/12 = 33.7 deg) instead."""
+    sim = SimHal(robot, terrain="pitch-8/12", seed=0, realism=True, initial="sitting")
+    seen = []
+    st = loop.run(sim.hal, robot, lambda t: Command(), 1.0,
+                  on_tick=lambda r, s: seen.append(r.state))
+    assert st.t_ready is not None and "ready" in seen, (st.faults, seen[-1])
+    assert not sim.truth.fallen()
