@@ -387,6 +387,12 @@ def _sit_in_place(s: "ControllerState", R: np.ndarray, dt: float) -> Motion:
     return Motion(ik.angles, True, margin, bool((ik.reachable & ik.in_limits)[stance].all()))
 
 
+def sat_in_place(s: "ControllerState") -> bool:
+    """Sitting on a roof is finished: the steps are done and the stance is held, torque
+    on (``_sit_in_place``); only a disarm ends it."""
+    return s.mode == SITTING and s.sit_hold is True and not s.gs.active
+
+
 def heading_hold(s: "ControllerState", vx: float, vy: float, wz: float) -> float:
     """Yaw rate that holds the heading while walking straight (no yaw rate commanded).
 

@@ -230,11 +230,15 @@ def test_compensation_overflow_on_a_slope(robot, mode):
     d["loop"]["compensation_overflow"] = mode
     cfg = parse_robot_config(d)
     drv = Driver(cfg)
-    drv.tick(Command(mode="arm", t=drv.t))
-    drv.until("ready")
     a = math.atan(4.0 / 12.0)                  # facing up a 4/12 roof: nose up
     slope = ImuSample(t=0.0, accel=np.array([0.0, G * math.sin(a), G * math.cos(a)]),
                       gyro=np.zeros(3))
+    # armed on the roof: an accelerometer that turns 18 deg with a still gyro is a
+    # linear acceleration -- a slide (fault slip, issue 11) -- not a roof
+    drv.tick(Command(mode="arm", t=drv.t), imu=slope)
+    for _ in range(2000):
+        if drv.tick(None, imu=slope).state == "ready":
+            break
     drv.tick(None, imu=slope, n=300)          # standing: full tilt allowed
     stand_tilt = drv.recs[-1].comp_rx
     assert stand_tilt < -math.radians(2.0)

@@ -221,7 +221,9 @@ def test_service_walks_the_simulated_robot_in_process(hil_walk):
     out = hil_walk
     assert out["physics_error"] is None
     assert out["faults"] == [] and not out["fallen"], out
-    assert out["states"][0] == "disarmed" and out["final_state"] == "disarmed", out
+    # SIGINT sits it down; on the roof in place (torque kept until the HAL closes:
+    # modes.sat_in_place, issue 11), on flat ground to the sitting pose and disarmed
+    assert out["states"][0] == "disarmed" and out["final_state"] == "sitting", out
     assert "walking" in out["states"] and "sitting" in out["states"], out
     # 2 s at 0.1 m/s up the roof (plus the ramp down): it went up, not sideways
     assert 0.12 < out["distance_made_good_m"] < 0.35, out
@@ -390,7 +392,8 @@ def test_service_process_walks_the_robot_behind_a_pty_link(mujoco, tmp_path):
             send_command({"vy": 0.0}, "127.0.0.1", port)
             time.sleep(0.05)
         svc.send_signal(signal.SIGINT)                     # systemctl stop
-        assert _wait(sq, slines, "hexapod run: stopped in state disarmed", 30), slines
+        # on the roof it sits in place (issue 11): the service stops once it holds there
+        assert _wait(sq, slines, "hexapod run: stopped in state sitting", 30), slines
         assert svc.wait(10) == 0
         assert not any("faults:" in line for line in slines), slines
         emu.send_signal(signal.SIGINT)

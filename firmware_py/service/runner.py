@@ -15,9 +15,11 @@ every tick and given a STATUS (``sdnotify.py``). The joints are read back on
 a thread (``readback.py``): a dead leg or a mute board become faults.
 
 Shutdown (SIGINT / SIGTERM, e.g. ``systemctl stop``): the controller is asked
-to sit, the loop runs until it is disarmed (at most ``--sit-timeout`` s), then
-the HAL is closed (the board driver sends its stop frame only if the servos
-are still powered). An operator's disarm is still heard while it sits. A
+to sit, the loop runs until it is disarmed or, on a roof, has sat in place
+(``modes.sat_in_place``; at most ``--sit-timeout`` s), then the HAL is closed
+(the board driver sends its stop frame only if the servos are still powered:
+on a roof that drops the torque of the held stance, and the body falls onto
+the roof -- 56-107 mm down 4/12-8/12 in the simulator, docs/method.md). An operator's disarm is still heard while it sits. A
 second signal stops at once. An exception inside the loop cannot sit the robot down (the
 controller is what failed): the HAL is closed at once (stop frame, port
 released) and the exception re-raised, so systemd logs it and restarts the
@@ -34,6 +36,7 @@ import time
 from typing import Any, Callable, NamedTuple, Optional, Tuple
 
 from .. import controller as ctl
+from .. import modes
 from ..commands import Command
 from . import auth, sdnotify
 from . import loop as floop
@@ -310,7 +313,7 @@ class _Session:
         if opts.duration is not None and now - self.t0 >= opts.duration and not stop.requested:
             stop.requested = 1
         if stop.requested:
-            if stop.requested > 1 or mode == ctl.DISARMED:
+            if stop.requested > 1 or mode == ctl.DISARMED or modes.sat_in_place(self.hc.state):
                 return False
             if self.sit_sent is not None and now - self.sit_sent > opts.sit_timeout:
                 _log("hexapod run: not sat down after %.0f s, closing anyway" % opts.sit_timeout,
