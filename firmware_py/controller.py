@@ -251,7 +251,8 @@ def _supervise(s: ControllerState, est: Estimate, sample: Sample,
                expired: bool) -> supervisor.Decision:
     """Supervise stage (margin and IK flags are from the previous tick)."""
     mode = s.mode
-    sup = s.support = _support(s, est.rotation[2].tolist())
+    rows = est.rotation.tolist()
+    sup = s.support = _support(s, rows[2])
     on_feet = mode in ON_FEET
     slid = False
     if on_feet and est.valid:
@@ -260,7 +261,7 @@ def _supervise(s: ControllerState, est: Estimate, sample: Sample,
         moving = gs.active or s.pose != sl.pose
         sl.pose = s.pose
         slid = slip.update(s.params.cfg.supervisor, sl, None if imu is None else imu.accel,
-                           gs.vx, gs.vy, moving, sup.fall_line, s.params.cfg.dt)
+                           rows, gs.vx, gs.vy, moving, sup.fall_line, s.params.cfg.dt)
     elif s.slip.active:
         slip.reset(s.slip)
     # positional, in the field order of Observation (cheaper than keywords, every tick):

@@ -46,14 +46,13 @@ STILL_AFTER = 3.0       # s of gait and body pose standing still: the standing l
 
 
 class SlipState:
-    """The filter state (mutable, updated in place). The filter is linear, so it runs on
-    the fall-line components only (the fall line changes as slowly as the roof)."""
+    """The filter state (mutable, updated in place)."""
 
     __slots__ = ("v", "a_slow", "dist", "dist_still", "active", "still", "pose")
 
     def __init__(self) -> None:
-        self.v = 0.0                    # m/s, estimated body velocity down the fall line
-        self.a_slow = 0.0               # m/s^2, slow mean of the acceleration down it
+        self.v = [0.0, 0.0, 0.0]        # m/s, estimated body velocity, world
+        self.a_slow = [0.0, 0.0, 0.0]   # m/s^2, slow mean of the world acceleration
         self.dist = 0.0                 # m, leaky residual downhill travel
         self.dist_still = 0.0           # m, the same since STILL_AFTER of standing still
         self.active = False             # the filter has been initialised on the feet
@@ -64,41 +63,63 @@ class SlipState:
         c = SlipState()
         for k in self.__slots__:
             setattr(c, k, getattr(self, k))
+        c.v, c.a_slow = list(self.v), list(self.a_slow)
         return c
 
 
 def reset(s: SlipState) -> None:
-    s.v = s.a_slow = s.dist = s.dist_still = s.still = 0.0
+    s.v = [0.0, 0.0, 0.0]
+    s.a_slow = [0.0, 0.0, 0.0]
+    s.dist = s.dist_still = s.still = 0.0
     s.active = False
 
 
-def update(p, s: SlipState, accel: Optional[np.ndarray], vx: float, vy: float, walking: bool,
-           fall_line: Tuple[float, float, float, float], dt: float) -> bool:
+def update(p, s: SlipState, accel: Optional[np.ndarray], rows, vx: float, vy: float,
+           walking: bool, fall_line: Tuple[float, float, float, float], dt: float) -> bool:
     """One tick (on the feet, attitude valid): ``p`` the supervisor config, ``accel`` the
-    IMU's specific force (body frame; None: no sample, nothing integrated), (vx, vy) the
-    gait's twist, ``walking`` the gait is active or the body pose moved (the posture
-    compensation tilting in after a stop is no standing still), ``fall_line`` the
-    support's (``slope.Support.fall_line``: unit, body frame, and sin(pitch)). True if
-    the residual downhill travel is beyond its limit (sliding)."""
+    IMU's specific force (body frame; None: no sample, nothing integrated), ``rows`` body
+    -> world (the attitude, ``R.tolist()``), (vx, vy) the gait's twist, ``walking`` the
+    gait is active or the body pose moved (the posture compensation tilting in after a
+    stop is no standing still), ``fall_line`` the support's (``slope.Support.fall_line``:
+    unit, body frame, and sin(pitch)). True if the residual downhill travel is beyond its
+    limit (sliding).
+
+    The filter runs in the world frame: across a ridge the fall line turns round, and a
+    filter on its components would carry the old line's memory onto the new one."""
     s.still = 0.0 if walking else s.still + dt
     if accel is None or dt <= 0.0:
         return over(p, s)
-    dx, dy, dz, h = fall_line
-    if h <= MIN_SLOPE:
-        s.active = False                            # no fall line: start afresh on one
-        s.dist = s.dist_still = 0.0
-        return False
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rows
+    # the commanded body velocity in the world (the twist is in the body's nominal frame)
+    vcx = r00 * vx + r01 * vy
+    vcy = r10 * vx + r11 * vy
+    vcz = r20 * vx + r21 * vy
     fx, fy, fz = accel.tolist()
-    # (R f + g) . d_world = f . d_body - g (d_world)_z, and (d_world)_z = -h
-    a = dx * fx + dy * fy + dz * fz - G * h         # acceleration down the fall line
-    vc = dx * vx + dy * vy                          # the commanded walk down it
+    ax = r00 * fx + r01 * fy + r02 * fz
+    ay = r10 * fx + r11 * fy + r12 * fz
+    az = r20 * fx + r21 * fy + r22 * fz - G
+    m, v = s.a_slow, s.v
     if not s.active:
-        s.v, s.a_slow, s.dist, s.dist_still, s.active = vc, a, 0.0, 0.0, True
+        s.v, s.a_slow = [vcx, vcy, vcz], [ax, ay, az]
+        s.dist = s.dist_still = 0.0
+        s.active = True
         return False
-    s.a_slow += (a - s.a_slow) * min(1.0, dt / p.slip_bias)
-    v = s.v + (a - s.a_slow) * dt + (vc - s.v) * dt / p.slip_tau
-    s.v = v
-    r = (v - vc) * dt if v > vc else 0.0
+    kb = min(1.0, dt / p.slip_bias)
+    m[0] += (ax - m[0]) * kb
+    m[1] += (ay - m[1]) * kb
+    m[2] += (az - m[2]) * kb
+    k = dt / p.slip_tau
+    v[0] += (ax - m[0]) * dt + (vcx - v[0]) * k
+    v[1] += (ay - m[1]) * dt + (vcy - v[1]) * k
+    v[2] += (az - m[2]) * dt + (vcz - v[2]) * k
+    dx, dy, dz, h = fall_line
+    r = 0.0
+    if h > MIN_SLOPE:
+        ex, ey, ez = v[0] - vcx, v[1] - vcy, v[2] - vcz
+        # the residual velocity . the fall line (world: R d_body)
+        r = (ex * (r00 * dx + r01 * dy + r02 * dz) + ey * (r10 * dx + r11 * dy + r12 * dz)
+             + ez * (r20 * dx + r21 * dy + r22 * dz))
+    r = r * dt if r > 0.0 else 0.0
     leak = dt / p.slip_window
     s.dist += r - s.dist * leak
     s.dist_still = s.dist_still + r - s.dist_still * leak if s.still >= STILL_AFTER else 0.0

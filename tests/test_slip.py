@@ -29,7 +29,8 @@ def run(accel_world, seconds, walking=False, vy=0.0, sup=SUPPORT, noise=0.0, see
         t = k * DT
         a = np.asarray(accel_world(t), float)
         f = R.T @ (a + np.array([0.0, 0.0, G])) + noise * rng.normal(size=3)
-        if slip.update(P, s, f, 0.0, vy(t) if callable(vy) else vy, walking, sup.fall_line, DT):
+        if slip.update(P, s, f, R.tolist(), 0.0, vy(t) if callable(vy) else vy, walking,
+                       sup.fall_line, DT):
             return t
     return None
 
