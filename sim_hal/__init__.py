@@ -16,8 +16,8 @@ if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
 from .hal import SimHal  # noqa: E402
 from .params import SimParams  # noqa: E402
 from .presets import PRESETS, apply_preset  # noqa: E402
-from .terrain import TERRAIN_NAMES, Terrain, make_terrain  # noqa: E402
+from .terrain import TERRAIN_NAMES, Terrain, family_scene, make_terrain  # noqa: E402
 
 
 __all__ = ["PRESETS", "apply_preset", "SimHal", "SimParams", "TERRAIN_NAMES", "Terrain",
-           "make_terrain"]
+           "family_scene", "make_terrain"]

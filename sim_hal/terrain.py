@@ -50,6 +50,28 @@ these are our choices, all parameters of ``make_terrain``):
 * ``flashing`` (paper: "10 mm elevation change"): a **step up** of ``height``
   (10 mm) with a vertical face across the walking direction, on a plane of
   ``pitch`` (default 0: the flashing test is about the step, not the slope).
+  A negative ``height`` is a **step down** (-5..-30 mm in the sweep). On a pitch
+  the riser is perpendicular to the roof (each side is one box parallel to it), so
+  a step down on a rising roof (and a step up on a falling one) shows its riser
+  from above as a steep ramp ``|height| tan(pitch)`` long; ``Terrain.height``
+  includes it (``Terrain.risers``).
+* Pitched creases: ``rise`` (deg) sets the approach face of ``ridge`` and
+  ``valley``; the sweep (``sweep_scene``) uses ``rise`` = 18.43 deg (4/12, walking
+  up to the ridge) for a ridge and ``rise`` = -18.43 deg (walking down a 4/12
+  face into the valley) for a valley, and ``pitch`` = 18.43 deg for a step.
+* Oblique crossing: ``yaw`` (deg, default 0) on ``ridge*``, ``valley`` and
+  ``flashing`` turns the robot's start heading, so it walks diagonally and the
+  crease / step (which stays along x) lies at ``90 - yaw`` deg to the walking
+  direction (``yaw`` 45: the crease at 45 deg), measured in the approach face (the
+  robot is yawed in that face; in plan the walk is ``atan(tan(yaw) / cos(pitch))``
+  off +y: 46.5 deg on a 4/12 approach). The geometry is unchanged, so the
+  start and goal lines are the same values of y and the crossing time is still
+  measured between them (the walk between them is ``1 / cos(yaw)`` longer: 1.13 m
+  for 0.8 m at 45 deg); the start is moved across to ``x = tan(yaw) d / 2`` (d =
+  start-to-goal distance in y; over the approach's pitch) so the walk is centred on the 2.0 m wide
+  platform (at 45 deg: from x = +0.4 to -0.4 m, the feet stay > 0.3 m from the
+  side edges). Rotating the geometry instead would have needed a new kind of
+  terrain (no longer a profile along y) for no gain in what the legs meet.
 * For the transitions the crease / step lies at y = ``approach`` (0.4 m)
   after the start line and the goal line is ``exit`` (0.4 m) after it, so the
   crossing time is measured between fixed start and goal lines (paper Test 2;
@@ -135,6 +157,9 @@ class Terrain:
     boxes: List[Box] = field(default_factory=list)
     bumps: List[Tuple[Box, int, float]] = field(default_factory=list)  # (box, segment, top dz)
     infinite_floor: bool = False
+    # risers of a step seen from above (module doc): (y, z of the top edge, roof
+    # angle rad, box thickness m); the face runs down perpendicular to the roof
+    risers: List[Tuple[float, float, float, float]] = field(default_factory=list)
 
     # ------------------------------------------------------------------ surface
     @property
@@ -167,6 +192,11 @@ class Terrain:
             u = (y - top_y) / ca
             m = on & (np.abs(x - box.pos[0]) <= box.half[0]) & (np.abs(u) <= box.half[1])
             z = np.where(m, np.maximum(z, s.z(y) + dz), z)
+        for y_e, z_e, a, thick in self.risers:
+            ca, sa = math.cos(a), math.sin(a)
+            lo, hi = sorted((y_e, y_e + sa * thick))
+            m = on & (y >= lo) & (y <= hi)
+            z = np.where(m, np.maximum(z, z_e - (y - y_e) * ca / sa), z)
         return z
 
     def slope_angle(self, y: float) -> float:
@@ -275,8 +305,17 @@ def _pitch(name: str, angle: float, length: float = 3.0, width: float = 2.0,
 
 def _crease(name: str, a0: float, a1: float, approach: float, exit: float, margin: float,
             width: float, eave: float, friction: float, thickness: float,
-            step: float = 0.0, params: Optional[Dict[str, Any]] = None) -> Terrain:
-    """Two planes meeting at y = y_t (slopes a0 then a1), optional step of ``step`` at y_t."""
+            step: float = 0.0, params: Optional[Dict[str, Any]] = None,
+            yaw: float = 0.0) -> Terrain:
+    """Two planes meeting at y = y_t (slopes a0 then a1), optional step of ``step`` at y_t;
+    ``yaw`` (deg): the start heading (oblique crossing, module doc)."""
+    if not -60.0 <= yaw <= 60.0:
+        raise ValueError("terrain %s: yaw must be in [-60, 60] deg, got %g" % (name, yaw))
+    # heading in plan: the body is yawed in the approach face, then tilted with it
+    x0 = math.tan(math.radians(yaw)) / math.cos(a0) * (approach + exit) / 2
+    if abs(x0) + 0.35 > width / 2:
+        raise ValueError("terrain %s: a %g deg walk leaves the %.1f m wide platform"
+                         % (name, yaw, width))
     y_s = margin
     y_t = y_s + approach
     y_g = y_t + exit
@@ -285,12 +324,19 @@ def _crease(name: str, a0: float, a1: float, approach: float, exit: float, margi
     segs = [Segment(0.0, y_t, 0.0, a0), Segment(y_t, y_end, z_t + step, a1)]
     x_range = (-width / 2, width / 2)
     boxes = _segment_boxes(segs, x_range, thickness)
-    if a1 > a0:   # concave crease: fill the V gap under it
-        boxes.append(Box("crease_fill", (0.0, y_t, z_t - thickness / 2),
+    if a1 > a0:   # concave crease: fill the V gap under it, below both faces (a crease
+        # in a falling roof: the exit face falls too)
+        top = z_t + min(0.0, -0.05 * math.tan(a0), 0.05 * math.tan(a1))
+        boxes.append(Box("crease_fill", (0.0, y_t, top - thickness / 2),
                          (width / 2, 0.05, thickness / 2), 0.0))
-    return Terrain(name=name, params=params or {}, start=(0.0, y_s, 0.0), goal_y=y_g,
-                   friction=friction, x_range=x_range, segments=segs, floor_z=-eave,
-                   boxes=boxes)
+    risers = []
+    if step < 0 and math.sin(a0) > 0:        # the upper box's end face, seen from above
+        risers.append((y_t, z_t, a0, thickness))
+    elif step > 0 and math.sin(a1) < 0:      # the upper box's start face
+        risers.append((y_t, z_t + step, a1, thickness))
+    return Terrain(name=name, params=params or {}, start=(x0, y_s, math.radians(yaw)),
+                   goal_y=y_g, friction=friction, x_range=x_range, segments=segs,
+                   floor_z=-eave, boxes=boxes, risers=risers)
 
 
 def _quat_from_matrix(r: np.ndarray) -> Tuple[float, float, float, float]:
@@ -446,12 +492,14 @@ def make_terrain(name: str, **params: Any) -> Terrain:
                       margin=0.45))
         return _valley_corner(name, **p)
     if name == "flashing":
-        p = take(dict(height=0.010, pitch=0.0, approach=0.4, exit=0.4, margin=0.45))
-        if not 0 < p["height"] < 0.1:
-            raise ValueError("terrain flashing: height must be in (0, 0.1) m")
+        p = take(dict(height=0.010, pitch=0.0, approach=0.4, exit=0.4, margin=0.45, yaw=0.0))
+        if not 0 < abs(p["height"]) < 0.1 or abs(p["height"]) >= p["thickness"]:
+            raise ValueError("terrain flashing: height must be in (-0.1, 0.1) m, not 0 "
+                             "(negative: a step down), and smaller than the thickness")
         a = math.radians(p["pitch"])
         return _crease(name, a, a, p["approach"], p["exit"], p["margin"], p["width"],
-                       p["eave"], p["friction"], p["thickness"], step=p["height"], params=p)
+                       p["eave"], p["friction"], p["thickness"], step=p["height"],
+                       params=_shown(p), yaw=p["yaw"])
     if name == "rough":
         p = take(dict(pitch_deg=math.degrees(math.atan(4 / 12)), seed=0, count=40,
                       min_height=0.005, max_height=0.020, min_size=0.04, max_size=0.15,
@@ -466,7 +514,7 @@ def _ridge_or_valley(name: str, take: Callable[[Dict[str, Any]], Dict[str, Any]]
     valley (angle = the dihedral)."""
     change0, rise0 = RIDGE_READINGS.get(name, (135.0, None))
     p = take(dict(angle=change0, rise=rise0 if name != "ridge" else None, approach=0.4,
-                  exit=0.4, margin=0.45))
+                  exit=0.4, margin=0.45, yaw=0.0))
     if name != "valley":
         change = math.radians(p["angle"])
         if not 0 < change < math.radians(90):
@@ -484,4 +532,60 @@ def _ridge_or_valley(name: str, take: Callable[[Dict[str, Any]], Dict[str, Any]]
             raise ValueError("terrain %s: plane slope %.1f deg too steep"
                              % (name, math.degrees(a)))
     return _crease(name, a0, a1, p["approach"], p["exit"], p["margin"], p["width"],
-                   p["eave"], p["friction"], p["thickness"], params=p)
+                   p["eave"], p["friction"], p["thickness"], params=_shown(p),
+                   yaw=p["yaw"])
+
+
+def _shown(p: Dict[str, Any]) -> Dict[str, Any]:
+    """The scene's parameters as recorded (``describe``): ``yaw`` only when not 0, so the
+    scenes from before it existed describe themselves as they did."""
+    return {k: v for k, v in p.items() if k != "yaw" or p["yaw"]}
+
+
+# ------------------------------------------------------------ the transition family
+
+FAMILY_KINDS = ("ridge", "valley", "step")
+#: roof the transition sits on: the approach face's pitch, deg ("level": see family_scene)
+FAMILY_ROOFS = {"level": 0.0, "4/12": math.degrees(math.atan(4.0 / 12.0))}
+FAMILY_RANGES = {"ridge": (10.0, 45.0), "valley": (135.0, 175.0), "step": (-30.0, 30.0)}
+
+
+def family_scene(kind: str, value: float, roof: str = "level", yaw: float = 0.0,
+                 **extra: Any) -> Terrain:
+    """One member of the transition family of the generality sweep (issue 10).
+
+    kind   -- ``ridge`` (``value`` = change of direction, deg, 10..45), ``valley``
+              (``value`` = dihedral through the air, deg, 135..175) or ``step``
+              (``value`` = height, mm, +-5..30; negative: a step down);
+    roof   -- ``level``: the crease symmetric about the horizontal (a ridge rises at
+              value/2 and falls at value/2, a valley falls and rises at (180 -
+              value)/2; ridge 30 and valley 135 are then exactly the ``ridge`` and
+              ``valley`` scenes), a step on a level roof (step +10 is ``flashing``);
+              ``4/12``: the approach face is a 4/12 pitch -- rising to a ridge, falling
+              into a valley (the way one meets them on a roof; a 4/12 approach *rising*
+              into a 135 deg valley would leave a 63 deg exit face), rising over a step;
+    yaw    -- start heading, deg (45: the crease at 45 deg to the walking direction).
+    ``extra`` goes to ``make_terrain`` (friction, ...).
+    """
+    if kind not in FAMILY_KINDS:
+        raise ValueError("family: kind must be one of %s, got %r" % (", ".join(FAMILY_KINDS),
+                                                                     kind))
+    if roof not in FAMILY_ROOFS:
+        raise ValueError("family: roof must be one of %s, got %r" % (", ".join(FAMILY_ROOFS),
+                                                                     roof))
+    lo, hi = FAMILY_RANGES[kind]
+    value = float(value)
+    if not lo <= value <= hi or (kind == "step" and abs(value) < 1.0):
+        raise ValueError("family: %s %g outside %g..%g%s" % (
+            kind, value, lo, hi, " (and not 0)" if kind == "step" else ""))
+    pitch = FAMILY_ROOFS[roof]
+    params: Dict[str, Any] = dict(extra)
+    if yaw:
+        params["yaw"] = float(yaw)
+    if kind == "step":
+        if pitch:
+            params["pitch"] = pitch
+        return make_terrain("flashing", height=value / 1000.0, **params)
+    if pitch:
+        params["rise"] = pitch if kind == "ridge" else -pitch
+    return make_terrain(kind, angle=value, **params)

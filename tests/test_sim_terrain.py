@@ -138,3 +138,101 @@ def test_bad_names_and_parameters_are_clear():
 def test_every_scene_describes_itself(name):
     t = make_terrain(name)
     assert t.describe().startswith(name)
+
+
+# ------------------------------------------------------------ the transition family (sweep)
+
+FAMILY = [("ridge", 10, "level", 0), ("ridge", 45, "level", 0), ("ridge", 10, "4/12", 0),
+          ("ridge", 45, "4/12", 45), ("valley", 135, "level", 0), ("valley", 175, "level", 45),
+          ("valley", 135, "4/12", 0), ("valley", 175, "4/12", 0), ("step", 5, "level", 0),
+          ("step", -30, "level", 0), ("step", 30, "4/12", 0), ("step", -30, "4/12", 45),
+          ("step", -5, "4/12", 0)]
+
+
+@pytest.mark.parametrize("kind,value,roof,yaw", FAMILY)
+def test_family_height_matches_mujoco_geometry(kind, value, roof, yaw):
+    from hexapod.sim_hal import family_scene
+    t = family_scene(kind, value, roof, yaw)
+    xs, ys = _samples(t, 400)
+    yt = t.start[1] + 0.4
+    # and densely across the transition, where a riser or crease is
+    xs = np.r_[xs, np.linspace(-0.5, 0.5, 200)]
+    ys = np.r_[ys, np.linspace(yt - 0.03, yt + 0.03, 200)]
+    z_ray = _ray_heights(t, xs, ys)
+    z = t.height(xs, ys)
+    near = np.zeros(len(xs), bool)
+    for dx in (-0.002, 0.002):
+        for dy in (-0.002, 0.002):
+            near |= np.abs(t.height(xs + dx, ys + dy) - z) > 8e-3   # a riser is 3:1 steep
+    assert (~near).sum() > 450
+    assert np.abs(z_ray - z)[~near].max() < 1e-6
+
+
+def test_step_down_on_a_pitch_shows_its_riser_to_a_ray():
+    t = make_terrain("flashing", height=-0.03, pitch=math.degrees(math.atan(4 / 12)))
+    yt = t.start[1] + 0.4
+    ys = yt + np.linspace(0.0005, 0.012, 40)        # the riser band: 30 mm x tan(18.4 deg)
+    z = t.height(np.zeros_like(ys), ys)
+    below = t.segments[1].z(ys)
+    assert (z > below + 1e-4).sum() > 20            # the ramp is above the lower roof there
+    assert np.abs(_ray_heights(t, np.zeros_like(ys), ys) - z).max() < 1e-6
+
+
+def test_family_level_members_are_the_named_scenes():
+    from hexapod.sim_hal import family_scene
+    for (kind, value), name in ((("ridge", 30), "ridge"), (("valley", 135), "valley"),
+                                (("step", 10), "flashing")):
+        a, b = family_scene(kind, value), make_terrain(name)
+        assert a.segments == b.segments and a.boxes == b.boxes and a.start == b.start
+        assert a.describe() == b.describe()
+
+
+def test_family_pitched_and_step_down_geometry():
+    from hexapod.sim_hal import family_scene
+    pitch = math.atan(4 / 12)
+    r = family_scene("ridge", 20, "4/12")
+    assert math.isclose(r.segments[0].angle, pitch)
+    assert math.isclose(math.degrees(r.segments[0].angle - r.segments[1].angle), 20)
+    v = family_scene("valley", 150, "4/12")
+    n0, n1 = v.normal(0, 0.5), v.normal(0, 1.1)
+    assert math.isclose(math.degrees(v.segments[0].angle), -math.degrees(pitch))
+    assert math.isclose(180 - math.degrees(math.acos(float(n0 @ n1))), 150)
+    s = family_scene("step", -20)
+    yt = s.start[1] + 0.4
+    assert float(s.height(0, yt - 1e-4)) == 0.0
+    assert math.isclose(float(s.height(0, yt + 1e-4)), -0.020)
+    sp = family_scene("step", -20, "4/12")
+    assert math.isclose(float(sp.height(0, yt + 0.1)), (yt + 0.1) / 3 - 0.020)
+
+
+def test_oblique_start_walks_diagonally_across_the_platform():
+    from hexapod.sim_hal import family_scene
+    t = family_scene("ridge", 30, "4/12", yaw=45)
+    x0, y0, yaw = t.start
+    plan = math.atan(math.tan(yaw) / math.cos(math.atan(4 / 12)))    # 46.5 deg in plan
+    assert math.isclose(yaw, math.radians(45)) and math.isclose(x0, 0.4 * math.tan(plan))
+    # same crease and lines as the straight scene
+    s = family_scene("ridge", 30, "4/12")
+    assert t.segments == s.segments and t.goal_y == s.goal_y and y0 == s.start[1]
+    rot = t.start_rotation()
+    fwd = rot[:, 1]
+    # in the roof face the walking direction is at 45 deg to the crease (along x)
+    assert math.isclose(math.degrees(math.acos(-float(fwd[0]))), 45.0, abs_tol=1e-9)
+    assert math.isclose(math.atan2(-fwd[0], fwd[1]), plan, abs_tol=1e-9)
+    assert np.allclose(rot[:, 2], t.normal(x0, y0))         # body z along the roof normal
+    # the diagonal from the start line to the goal line is centred on the platform
+    end_x = x0 - (t.goal_y - y0) * math.tan(plan)
+    assert math.isclose(end_x, -x0) and x0 + 0.35 < 1.0 and t.x_range == (-1.0, 1.0)
+
+
+def test_family_bad_values_are_clear():
+    from hexapod.sim_hal import family_scene
+    for args, match in ((("ridge", 60), "ridge 60 outside"), (("valley", 120), "valley"),
+                        (("step", 0), "not 0"), (("step", 40), "step 40"),
+                        (("dome", 1), "kind"), (("ridge", 30, "6/12"), "roof")):
+        with pytest.raises(ValueError, match=match):
+            family_scene(*args)
+    with pytest.raises(ValueError, match="yaw"):
+        make_terrain("ridge", yaw=80)
+    with pytest.raises(ValueError, match="height"):
+        make_terrain("flashing", height=0.0)
