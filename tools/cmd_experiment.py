@@ -7,7 +7,11 @@
                                    [--timeout 25] [--speed 0.1] [--arms ours,baseline]
                                    [--footholds plane|contact|oracle|oracle-slope] [--seed 0]
                                    [--jobs N] [--sim-preset default|fast|legacy] [--json]
-                                   [--out results.json]
+                                   [--feet clean|fsr|switch] [--out results.json]
+    hexapod experiment sweep [...]   (the generality sweep: tools/sweep.py, cmd_sweep.py)
+
+``--feet`` (every experiment): the foot sensor model of the simulated robot; ``clean``
+(default) is the simulator's clean contacts, as ``hexapod sim`` without ``--feet``.
 
 Progress (one line per run) goes to stderr, the table (or ``--json``) to
 stdout; ``--out`` is rewritten atomically after every run, ``complete: true``
@@ -46,9 +50,21 @@ def _common(p: argparse.ArgumentParser, trials: int) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--jobs", type=int, default=1,
                    help="processes (default 1); results do not depend on it")
+    from hexapod.tools.experiments import FEET
+    p.add_argument("--feet", choices=FEET, default="clean",
+                   help="foot sensor model: clean (default: the simulator's clean contacts, "
+                        "as hexapod sim without --feet), fsr or switch (sim_hal/"
+                        "foot_sensors.py, as hexapod sim --feet)")
     p.add_argument("--sim-preset", default="default",
                    help="simulator preset: default, fast (no servo lost motion), legacy (the "
                         "model before issue #15); sim_hal/presets.py")
+
+
+def _footholds(p: argparse.ArgumentParser) -> None:
+    from hexapod.tools.experiments import FOOTHOLD_SOURCES
+    p.add_argument("--footholds", choices=tuple(FOOTHOLD_SOURCES), default="plane",
+                   help="; ".join("%s: %s%s" % (k, v.help, " (default)" if k == "plane" else "")
+                                  for k, v in FOOTHOLD_SOURCES.items()))
 
 
 def register(sub: "argparse._SubParsersAction") -> None:
@@ -69,16 +85,10 @@ def register(sub: "argparse._SubParsersAction") -> None:
     t.add_argument("--timeout", type=float, default=25.0,
                    help="simulated walking seconds before a run counts as not crossed "
                         "(default 25)")
-    t.add_argument("--footholds", choices=("plane", "contact", "oracle", "oracle-slope"),
-                   default="plane",
-                   help="plane: the controller as it is (default); contact: touch-down "
-                        "detection with the simulated foot contact sensors "
-                        "(touchdown.enabled, firmware_py/touchdown.py); oracle: DIAGNOSTIC, feet "
-                        "placed on the true simulated surface, swing feet following it with "
-                        "the true body pose (a map: more than foot contact sensing "
-                        "gives, tools/foothold_oracle.py); oracle-slope: DIAGNOSTIC, "
-                        "stance plane tilted to the true local ground slope")
+    _footholds(t)
     t.set_defaults(func=run)
+    from hexapod.tools import cmd_sweep
+    cmd_sweep.register(esub, _common, _footholds)
     v = esub.add_parser("sensitivity", help="headline results across the simulator's "
                                             "plausible parameter range (tools/sensitivity.py)")
     v.add_argument("--trials", type=int, default=2, help="trials per case (default 2)")
@@ -120,13 +130,13 @@ def run(args: argparse.Namespace) -> int:
             pitches = _list(args.pitches, "--pitches", float)
             result = ex.slopes(cfg, trials=args.trials, pitches=pitches, distance=args.distance,
                                speed=args.speed, arms=arms, seed=args.seed, progress=progress,
-                               out=args.out, jobs=args.jobs)
+                               out=args.out, jobs=args.jobs, feet=args.feet)
         else:
             terrains = _list(args.terrains, "--terrains")
             result = ex.transitions(cfg, trials=args.trials, terrains=terrains,
                                     speed=args.speed, timeout=args.timeout, arms=arms,
                                     seed=args.seed, progress=progress, out=args.out,
-                                    footholds=args.footholds, jobs=args.jobs)
+                                    footholds=args.footholds, jobs=args.jobs, feet=args.feet)
     except ValueError as exc:
         raise CommandError(str(exc)) from exc
     if args.json:

@@ -42,7 +42,7 @@ import platform
 import sys
 import tempfile
 import time
-from typing import Any, Callable, Dict, List, Optional, Sequence
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 ARMS: Dict[str, Dict[str, str]] = {
     "ours": {"controller": "fuzzy", "swing": "bezier"},
@@ -217,7 +217,8 @@ def run_parallel(tasks: List[Any], jobs: int = 1, done: Optional[Callable[[int, 
 def _run_cases(cfg, experiment: str, cases: List[Dict[str, Any]], arms: Sequence[str],
                trials: int, seed: int, runner: Runner, progress: Progress,
                out: Optional[str], meta: Dict[str, Any], jobs: int = 1,
-               sim_overrides: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
+               sim_overrides: Optional[Dict[str, Any]] = None,
+               feet: str = "clean") -> Dict[str, Any]:
     """Run every case x arm x trial; return the experiment's JSON-ready result.
 
     ``out`` (if given) is rewritten atomically after every run with the runs so
@@ -227,6 +228,10 @@ def _run_cases(cfg, experiment: str, cases: List[Dict[str, Any]], arms: Sequence
     if trials < 1:
         raise ValueError("trials must be >= 1, got %d" % trials)
     arms = check_arms(arms)
+    cfg, feet_overrides = with_feet(cfg, feet)
+    if feet_overrides:
+        sim_overrides = dict(sim_overrides or {}, **feet_overrides)
+    meta = dict(meta, feet=feet)
     import dataclasses
     result: Dict[str, Any] = dict(meta, experiment=experiment, arms={a: ARMS[a] for a in arms},
                                   trials=trials, seeds=[seed + k for k in range(trials)],
@@ -309,7 +314,8 @@ def slopes(cfg, trials: int = 5, pitches: Sequence[float] = (2, 4, 6), distance:
            speed: float = 0.1, arms: Sequence[str] = DEFAULT_ARMS, seed: int = 0,
            time_factor: float = 1.5, runner: Optional[Runner] = None, progress: Progress = None,
            out: Optional[str] = None, jobs: int = 1, friction: Optional[float] = None,
-           sim_overrides: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
+           sim_overrides: Optional[Dict[str, Any]] = None,
+           feet: str = "clean") -> Dict[str, Any]:
     """Paper Test 1: ascend each roof pitch N/12 at ``speed`` for ``distance`` (capped)."""
     from hexapod.sim_hal import make_terrain
     import dataclasses
@@ -343,26 +349,113 @@ def slopes(cfg, trials: int = 5, pitches: Sequence[float] = (2, 4, 6), distance:
                       for c in cases],
             "notes": notes}
     return _run_cases(cfg, "slopes", cases, arms, trials, seed, runner or _default_runner(),
-                      progress, out, meta, jobs=jobs, sim_overrides=sim_overrides)
+                      progress, out, meta, jobs=jobs, sim_overrides=sim_overrides, feet=feet)
 
 
-FOOTHOLDS = ("plane", "contact", "oracle", "oracle-slope")
+class FootholdChoice:
+    """One ``--footholds`` choice (an entry of ``FOOTHOLD_SOURCES``).
+
+    help      -- the one-line description for ``--help``;
+    note      -- written into the result's notes (None: none);
+    source    -- ``f(sim, cfg) -> FootholdSource`` built on each run's simulator with the
+                 run's config (None: the controller's own, i.e. the plane gait unless
+                 ``configure`` turns on something of the controller's);
+    configure -- ``f(cfg) -> cfg``: the config arm the choice needs (e.g. touch-down
+                 detection on), applied once before the runs (None: unchanged);
+    report    -- ``f(source) -> dict`` of extra per-run keys from the source after the
+                 run (``source`` is None if the runner never built it).
+
+    Adding a source is one entry in ``FOOTHOLD_SOURCES``.
+    """
+
+    def __init__(self, help: str, note: Optional[str] = None,
+                 source: Optional[Callable[[Any, Any], Any]] = None,
+                 configure: Optional[Callable[[Any], Any]] = None,
+                 report: Optional[Callable[[Any], Dict[str, Any]]] = None):
+        self.help, self.note, self.source = help, note, source
+        self.configure, self.report = configure, report
 
 
-def _oracle_runner(runner: Runner, part: str) -> Runner:
-    """The runner with the simulator's ground truth as the foothold source."""
-    def run(*a: Any, **k: Any) -> Dict[str, Any]:
+def _oracle(part: str) -> Callable[[Any, Any], Any]:
+    def make(sim: Any, cfg: Any) -> Any:
         from hexapod.tools.foothold_oracle import OracleFootholds
+        return OracleFootholds(sim, part=part)
+    return make
+
+
+def _oracle_report(src: Any) -> Dict[str, Any]:
+    return {"oracle_max_dz_mm": round(src.max_abs_dz * 1e3, 1) if src is not None else 0.0}
+
+
+FOOTHOLD_SOURCES: Dict[str, FootholdChoice] = {
+    "plane": FootholdChoice("the controller as it is: every foot on the stance plane"),
+    "contact": FootholdChoice(
+        "touch-down detection with the simulated foot contact sensors (touchdown.enabled, "
+        "firmware_py/touchdown.py)",
+        note="footholds=contact: touch-down detection with the simulated foot contact "
+             "sensors (touchdown.enabled); the Muto has none",
+        configure=lambda cfg: cfg.with_touchdown(enabled=True)),
+    "oracle": FootholdChoice(
+        "DIAGNOSTIC, feet placed on the true simulated surface, swing feet following it "
+        "with the true body pose (a map: more than foot contact sensing gives, "
+        "tools/foothold_oracle.py)",
+        note="footholds=oracle: DIAGNOSTIC, the feet are placed on the true simulated "
+             "surface and swing feet follow it with the true body pose: a map, more than "
+             "touch-down detection gives; the robot has no foot contact sensing",
+        source=_oracle("residual"), report=_oracle_report),
+    "oracle-slope": FootholdChoice(
+        "DIAGNOSTIC, stance plane tilted to the true local ground slope",
+        note="footholds=oracle-slope: DIAGNOSTIC, the stance plane is tilted to the "
+             "best-fit plane of the true simulated surface under the feet (a perfect "
+             "ground-slope estimate)",
+        source=_oracle("plane"), report=_oracle_report),
+}
+FOOTHOLDS = tuple(FOOTHOLD_SOURCES)
+
+
+def foothold_choice(name: str) -> FootholdChoice:
+    if name not in FOOTHOLD_SOURCES:
+        raise ValueError("footholds: expected %s, got %r" % (" or ".join(FOOTHOLD_SOURCES),
+                                                             name))
+    return FOOTHOLD_SOURCES[name]
+
+
+def with_footholds(cfg: Any, runner: Runner, name: str) -> Tuple[Any, Runner]:
+    """The config and runner of foothold choice ``name`` (``FOOTHOLD_SOURCES``)."""
+    choice = foothold_choice(name)
+    if choice.configure is not None:
+        cfg = choice.configure(cfg)
+    if choice.source is None:
+        return cfg, runner
+    make = choice.source
+
+    def run(run_cfg: Any, *a: Any, **k: Any) -> Dict[str, Any]:
         made: List[Any] = []
 
         def source(sim: Any) -> Any:
-            made.append(OracleFootholds(sim, part=part))
+            made.append(make(sim, run_cfg))
             return made[-1]
 
-        r = runner(*a, footholds=source, **k)
-        r["oracle_max_dz_mm"] = round(made[-1].max_abs_dz * 1e3, 1) if made else 0.0
+        r = runner(run_cfg, *a, footholds=source, **k)
+        if choice.report is not None:
+            r.update(choice.report(made[-1] if made else None))
         return r
-    return run
+    return cfg, run
+
+
+FEET = ("clean", "fsr", "switch")
+
+
+def with_feet(cfg: Any, feet: str) -> Tuple[Any, Optional[Dict[str, Any]]]:
+    """The config and ``SimHal`` overrides of foot sensor model ``feet``: ``clean`` (what
+    ``hexapod sim`` uses without --feet: the simulator's clean force-threshold contacts,
+    ``SimFootContacts``) or ``fsr`` / ``switch`` (``sim_hal/foot_sensors.py``, with
+    ``foot_sensors.kind`` set as ``hexapod sim --feet`` does)."""
+    if feet not in FEET:
+        raise ValueError("feet: expected %s, got %r" % (" or ".join(FEET), feet))
+    if feet == "clean":
+        return cfg, None
+    return cfg.with_foot_sensors(kind=feet), {"feet": feet}
 
 
 def transitions(cfg, trials: int = 10, terrains: Sequence[str] = TRANSITIONS,
@@ -370,7 +463,8 @@ def transitions(cfg, trials: int = 10, terrains: Sequence[str] = TRANSITIONS,
                 seed: int = 0, runner: Optional[Runner] = None, progress: Progress = None,
                 out: Optional[str] = None, footholds: str = "plane", jobs: int = 1,
                 friction: Optional[float] = None,
-                sim_overrides: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
+                sim_overrides: Optional[Dict[str, Any]] = None,
+                feet: str = "clean") -> Dict[str, Any]:
     """Paper Test 2: cross each transition from its start line to its goal line.
 
     ``footholds``: ``plane`` (the controller as it is: every foot on the stance
@@ -386,13 +480,7 @@ def transitions(cfg, trials: int = 10, terrains: Sequence[str] = TRANSITIONS,
     from hexapod.sim_hal import make_terrain
     if not speed > 0 or not timeout > 0:
         raise ValueError("speed and timeout must be > 0 (got %g m/s, %g s)" % (speed, timeout))
-    if footholds not in FOOTHOLDS:
-        raise ValueError("footholds: expected %s, got %r" % (" or ".join(FOOTHOLDS), footholds))
-    run = runner or _default_runner()
-    if footholds == "contact":
-        cfg = cfg.with_touchdown(enabled=True)
-    elif footholds != "plane":
-        run = _oracle_runner(run, "plane" if footholds == "oracle-slope" else "residual")
+    cfg, run = with_footholds(cfg, runner or _default_runner(), footholds)
     cases = []
     for name in terrains:
         if name not in TRANSITIONS + EXTRA_TRANSITIONS:
@@ -408,20 +496,11 @@ def transitions(cfg, trials: int = 10, terrains: Sequence[str] = TRANSITIONS,
             "notes": ["success = reached the goal line with outcome ok; crossing time = start "
                       "of walking at the start line to the body crossing the goal line, mean "
                       "over successful trials; a run is stopped after %g s" % timeout]}
-    if footholds == "oracle-slope":
-        meta["notes"].append("footholds=oracle-slope: DIAGNOSTIC, the stance plane is tilted "
-                             "to the best-fit plane of the true simulated surface under the "
-                             "feet (a perfect ground-slope estimate)")
-    if footholds == "contact":
-        meta["notes"].append("footholds=contact: touch-down detection with the simulated "
-                             "foot contact sensors (touchdown.enabled); the Muto has none")
-    if footholds == "oracle":
-        meta["notes"].append("footholds=oracle: DIAGNOSTIC, the feet are placed on the true "
-                             "simulated surface and swing feet follow it with the true body "
-                             "pose: a map, more than touch-down detection gives; the robot "
-                             "has no foot contact sensing")
+    note = FOOTHOLD_SOURCES[footholds].note
+    if note:
+        meta["notes"].append(note)
     return _run_cases(cfg, "transitions", cases, arms, trials, seed, run, progress, out, meta,
-                      jobs=jobs, sim_overrides=sim_overrides)
+                      jobs=jobs, sim_overrides=sim_overrides, feet=feet)
 
 
 # ------------------------------------------------------------------ formatting
