@@ -64,12 +64,20 @@ def run_walk(cfg, terrain: Any = "flat", duration: float = 20.0, vx: float = 0.0
              progress: Optional[Callable[[str], None]] = None, stuck_ratio: float = 0.25,
              arm_timeout: float = 30.0, sim_overrides: Optional[Dict[str, Any]] = None,
              png: Optional[str] = None,
-             footholds: Optional[Callable[[Any], Any]] = None) -> Dict[str, Any]:
+             footholds: Optional[Callable[[Any], Any]] = None,
+             series_dt: Optional[float] = None, feet_truth: bool = False) -> Dict[str, Any]:
     """Walk ``duration`` s of simulated time after the robot is ready; return the summary.
 
     footholds -- ``f(sim) -> FootholdSource``: the controller's foothold source, built
                  on this run's simulator (e.g. ``foothold_oracle.oracle()``); None: the
-                 plane gait."""
+                 plane gait.
+    series_dt -- also return ``series``: time from the start of walking, true stability
+                 margin (mm, None when not walking), pitch, roll (deg), body height above
+                 the surface (mm) and body y (m), every ``series_dt`` s (plots).
+    feet_truth -- also return ``feet_end`` (where the feet are when the run ends: over
+                 the roof platform, on its surface, their clearance) and
+                 ``foot_off_roof_ticks`` (ticks while walking with a foot beyond the
+                 platform's edge): what tells a clean stop from a foot off the roof."""
     from hexapod.firmware_py import controller as ctl
     from hexapod.firmware_py.service import loop as floop
     from hexapod.sim_hal import SimHal, make_terrain
@@ -91,6 +99,7 @@ def run_walk(cfg, terrain: Any = "flat", duration: float = 20.0, vx: float = 0.0
     run = _WalkRun(sim, terrain, command, duration, stop_at_goal, arm_timeout, progress,
                    writer, sim.video_writer(video, fps=fps, width=640, height=480)
                    if video else None)
+    run.feet_truth = feet_truth
     hc = run.hc = floop.HalController(
         sim.hal, cfg, run.source, controller=controller, swing=swing, gait_kind=gait_kind,
         footholds=None if footholds is None else footholds(sim))
@@ -122,6 +131,11 @@ def run_walk(cfg, terrain: Any = "flat", duration: float = 20.0, vx: float = 0.0
     stopped = hc.state.mode in (ctl.SITTING, ctl.DISARMED) or bool(hc.state.sup.latched)
     out["outcome"] = "fell" if fell else "faulted" if stopped else "stuck" if stuck else "ok"
     out["mean_power_w"] = base["mean_power_w"]
+    if series_dt:
+        out["series"] = _series(run.walk, series_dt)
+    if feet_truth:
+        out["feet_end"] = _feet_end(sim)
+        out["foot_off_roof_ticks"] = run.foot_off_ticks
     for key, value in (("video", video), ("png", png), ("telemetry", telemetry)):
         if value:
             out[key] = value
@@ -147,6 +161,9 @@ class _WalkRun:
         self.walk: Dict[str, List[Any]] = {
             "t": [], "pos": [], "margin": [], "margin_contact": [], "margin_est": [],
             "pitch": [], "roll": [], "vz": [], "height": []}
+        self.walk["margin_series"] = []
+        self.feet_truth = False
+        self.foot_off_ticks = 0
         self.faults: List[str] = []
         self.states: Dict[str, int] = {}
         self.next_report = 5.0
@@ -184,6 +201,9 @@ class _WalkRun:
         t_walk = now - hc.t_ready
         if st == ctl.WALKING or (self.goal_t is None and t_walk > 0):
             pos = _record_walk(self.walk, sim, now, rec, st == ctl.WALKING)
+            if self.feet_truth and self.terrain.segments:
+                f = sim.truth.foot_positions()
+                self.foot_off_ticks += int(not self.terrain._on_platform(f[:, 0], f[:, 1]).all())
             if self.stop_at_goal and self.goal_t is None and pos[1] >= self.terrain.goal_y:
                 self.goal_t = now
         if self.progress is not None and t_walk >= self.next_report:
@@ -235,7 +255,40 @@ def _record_walk(walk: Dict[str, List[Any]], sim: Any, now: float, rec: Any,
         walk["margin_contact"].append(stability.stability_margin(
             feet_true, contact, np.eye(3), cog_true))
         walk["margin_est"].append(rec.margin)
+    walk["margin_series"].append(walk["margin"][-1] if walking else math.nan)
     return pos
+
+
+FOOT_ON_SURFACE = 0.010   # m: a foot closer than this to the surface under it is "on" it
+
+
+def _feet_end(sim: Any) -> Dict[str, Any]:
+    """Where the six feet are at the end of a run (ground truth)."""
+    t = sim.terrain
+    f = sim.truth.foot_positions()
+    over = t._on_platform(f[:, 0], f[:, 1]) if t.segments else np.ones(6, bool)
+    gap = sim.truth.foot_clearance()
+    on = over & (gap < FOOT_ON_SURFACE)
+    return {"over_roof": int(over.sum()), "on_roof": int(on.sum()),
+            "clearance_mm": [round(float(g) * 1e3, 1) for g in gap]}
+
+
+def _series(walk: Dict[str, List[Any]], every: float) -> Dict[str, List[Any]]:
+    """The walk's time series, one sample per ``every`` s (``run_walk(series_dt=...)``)."""
+    t = np.asarray(walk["t"], float)
+    if t.size == 0:
+        return {}
+    k = np.searchsorted(t, np.arange(t[0], t[-1] + 1e-9, every))
+    k = np.unique(np.clip(k, 0, t.size - 1))
+
+    def col(key: str, scale: float = 1.0, nd: int = 2) -> List[Any]:
+        a = np.asarray(walk[key], float)[k] * scale
+        return [round(float(v), nd) if math.isfinite(v) else None for v in a]
+    pos = np.asarray(walk["pos"], float)[k]
+    return {"t_s": [round(float(v - t[0]), 3) for v in t[k]],
+            "margin_mm": col("margin_series", 1e3, 1), "pitch_deg": col("pitch"),
+            "roll_deg": col("roll"), "height_mm": col("height", 1e3, 1),
+            "y_m": [round(float(v), 4) for v in pos[:, 1]]}
 
 
 def _walk_metrics(walk: Dict[str, List[Any]], dt: float, vx: float, vy: float,
