@@ -110,7 +110,8 @@ def make_cases(ridges: Sequence[float] = DEFAULT_RIDGES,
                                   "value": float(v), "roof": roof, "crossing": c,
                                   "terrain": ter, "path_m": round(path_length(ter), 4),
                                   "crease_y_m": round(ter.params["margin"]
-                                                      + ter.params["approach"], 4)})
+                                                      + ter.params["approach"], 4),
+                                  "goal_y_m": round(ter.goal_y, 4)})
     if not cases:
         raise ValueError("the sweep has no cases (every list empty)")
     names = [c["name"] for c in cases]
@@ -273,7 +274,7 @@ def sweep(cfg, cases: List[Dict[str, Any]], trials: int = 3,
         "representative": rep, "reference_distances_m": list(REFERENCE_DISTANCES),
         "oblique_width_m": OBLIQUE_WIDTH, "classes": list(CLASSES),
         "cases": [{k: c[k] for k in ("name", "kind", "value", "roof", "crossing", "path_m",
-                                     "crease_y_m")} for c in cases],
+                                     "crease_y_m", "goal_y_m")} for c in cases],
         "terrains": {c["name"]: c["terrain"].describe() for c in cases},
         "machine": ex.machine(), "config": cfg.source, "complete": False,
         "runs": [], "results": []}

@@ -74,8 +74,8 @@ def _heat(result: Dict[str, Any], path: str, value, title: str, cmap: str, vmin:
     import matplotlib.pyplot as plt
     arms = list(result["arms"])
     rows, cols = _layout(result)
-    fig, axes = plt.subplots(1, len(arms), figsize=(1.3 * len(cols) * len(arms) + 2.5,
-                                                    0.42 * len(rows) + 2.2),
+    height = 0.42 * len(rows) + 2.2
+    fig, axes = plt.subplots(1, len(arms), figsize=(1.3 * len(cols) * len(arms) + 2.5, height),
                              squeeze=False)
     im = None
     for ax, arm in zip(axes[0], arms):
@@ -88,8 +88,12 @@ def _heat(result: Dict[str, Any], path: str, value, title: str, cmap: str, vmin:
         ax.set_xticklabels(cols, fontsize=8)
         ax.set_yticks(range(len(rows)))
         ax.set_yticklabels(rows if ax is axes[0][0] else [], fontsize=8)
-        ax.set_title(arm + ("" if subtitle is None else "\n" + subtitle(arm)), fontsize=9)
-    fig.suptitle(title, fontsize=10)
+        summ = result.get("summary", {}).get(arm)
+        head = arm if not summ else "%s: %d/%d runs crossed, %d fell" % (
+            arm, summ["successes"], summ["runs"], summ["falls"])
+        ax.set_title(head + ("" if subtitle is None else "\n" + subtitle(arm)), fontsize=9)
+    fig.subplots_adjust(top=1.0 - 1.3 / height, bottom=0.9 / height)
+    fig.suptitle(title, fontsize=10, y=1.0 - 0.15 / height, va="top")
     if im is not None:
         fig.colorbar(im, ax=list(axes[0]), label=label, shrink=0.8)
     fig.savefig(path, dpi=110, bbox_inches="tight")
@@ -124,11 +128,12 @@ def _run_plot(result: Dict[str, Any], path: str) -> str:
     axes[1].set_ylabel("pitch (deg)")
     axes[2].set_ylabel("roll (deg)")
     axes[3].set_ylabel("progress in y (m)")
-    goal = next((c["path_m"] for c in result["cases"] if c["name"] == rep), None)
-    if cross_y is not None:
-        axes[3].axhline(0.4, ls=":", lw=0.8, color="grey")
-    if goal is not None:
-        axes[3].axhline(0.8, ls="--", lw=0.8, color="grey")
+    if runs and cross_y is not None:
+        y0 = runs[0]["series"]["y_m"][0]
+        axes[3].axhline(cross_y - y0, ls=":", lw=0.8, color="grey")
+        goal = next((c.get("goal_y_m") for c in result["cases"] if c["name"] == rep), None)
+        if goal is not None:
+            axes[3].axhline(goal - y0, ls="--", lw=0.8, color="grey")
     axes[3].set_xlabel("time from the start of walking (s); dotted: body over the "
                        "crease / step, dashed: the goal line")
     axes[0].legend(fontsize=8)
