@@ -50,7 +50,7 @@ def _common(p: argparse.ArgumentParser, trials: int) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--jobs", type=int, default=1,
                    help="processes (default 1); results do not depend on it")
-    from hexapod.tools.experiments import FEET
+    from hexapod.tools.experiment_choices import FEET
     p.add_argument("--feet", choices=FEET, default="clean",
                    help="foot sensor model: clean (default: the simulator's clean contacts, "
                         "as hexapod sim without --feet), fsr or switch (sim_hal/"
@@ -61,7 +61,7 @@ def _common(p: argparse.ArgumentParser, trials: int) -> None:
 
 
 def _footholds(p: argparse.ArgumentParser) -> None:
-    from hexapod.tools.experiments import FOOTHOLD_SOURCES
+    from hexapod.tools.experiment_choices import FOOTHOLD_SOURCES
     p.add_argument("--footholds", choices=tuple(FOOTHOLD_SOURCES), default="plane",
                    help="; ".join("%s: %s%s" % (k, v.help, " (default)" if k == "plane" else "")
                                   for k, v in FOOTHOLD_SOURCES.items()))

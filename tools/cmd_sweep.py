@@ -27,9 +27,17 @@ def _values(text: str, what: str) -> List[float]:
                          % (what, text)) from None
 
 
+def _names(text: str, what: str) -> List[str]:
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if not items:
+        raise ValueError("%s: empty list" % what)
+    return items
+
+
 def register(esub: "argparse._SubParsersAction", common: Callable[..., None],
              footholds: Callable[[argparse.ArgumentParser], None]) -> None:
-    from hexapod.tools import sweep as sw
+    """The ``sweep`` subcommand (``common`` / ``footholds``: cmd_experiment's options)."""
+    from hexapod.tools import experiment_choices as sw
     w = esub.add_parser("sweep", help="the generality sweep: ridges, valleys, steps up and "
                                       "down, level / 4/12, straight / oblique (issue 10)")
     common(w, 3)
@@ -60,14 +68,13 @@ def _run(args: argparse.Namespace) -> Any:
     from hexapod.sim_hal import apply_preset
     from hexapod.tools import experiments as ex
     from hexapod.tools import sweep as sw
-    from hexapod.tools.cmd_experiment import _list
     cfg = apply_preset(load_robot_config(args.config), args.sim_preset)
     cases = sw.make_cases(ridges=_values(args.ridges, "--ridges"),
                           valleys=_values(args.valleys, "--valleys"),
                           steps=_values(args.steps, "--steps"),
-                          roofs=_list(args.roofs, "--roofs"),
-                          crossings=_list(args.crossings, "--crossings"))
-    return sw.sweep(cfg, cases, trials=args.trials, arms=ex.check_arms(_list(args.arms, "--arms")),
+                          roofs=_names(args.roofs, "--roofs"),
+                          crossings=_names(args.crossings, "--crossings"))
+    return sw.sweep(cfg, cases, trials=args.trials, arms=ex.check_arms(_names(args.arms, "--arms")),
                     footholds=args.footholds, feet=args.feet, speed=args.speed,
                     timeout=args.timeout, seed=args.seed, jobs=args.jobs, out=args.out,
                     progress=None if args.quiet else sw.ProgressBar(),

@@ -16,6 +16,12 @@ Trials differ only by the simulator seed (IMU noise and gyro bias); trial k
 of every case and arm uses seed ``seed + k``, so the arms are paired and a
 whole experiment is deterministic given ``seed``.
 
+The foothold source of a run (``transitions(footholds=...)``, ``--footholds``) is an entry
+of ``FOOTHOLD_SOURCES`` (a factory ``f(sim, cfg) -> FootholdSource`` and the config arm it
+needs); the foot sensor model (``feet=``, ``--feet``) is ``clean`` (the simulator's clean
+contacts, as ``hexapod sim`` without ``--feet``), ``fsr`` or ``switch``
+(``sim_hal/foot_sensors.py``). The generality sweep is ``tools/sweep.py``.
+
 Choices the paper leaves open (written down here and in the output):
 
 * Test 1 distance: the paper walks 3.0 m on a 3.0 m platform. Our roofs
@@ -43,6 +49,9 @@ import sys
 import tempfile
 import time
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+from hexapod.tools.experiment_choices import (FEET, FOOTHOLD_SOURCES,  # noqa: F401
+                                               FOOTHOLDS, FootholdChoice)
 
 ARMS: Dict[str, Dict[str, str]] = {
     "ours": {"controller": "fuzzy", "swing": "bezier"},
@@ -352,67 +361,6 @@ def slopes(cfg, trials: int = 5, pitches: Sequence[float] = (2, 4, 6), distance:
                       progress, out, meta, jobs=jobs, sim_overrides=sim_overrides, feet=feet)
 
 
-class FootholdChoice:
-    """One ``--footholds`` choice (an entry of ``FOOTHOLD_SOURCES``).
-
-    help      -- the one-line description for ``--help``;
-    note      -- written into the result's notes (None: none);
-    source    -- ``f(sim, cfg) -> FootholdSource`` built on each run's simulator with the
-                 run's config (None: the controller's own, i.e. the plane gait unless
-                 ``configure`` turns on something of the controller's);
-    configure -- ``f(cfg) -> cfg``: the config arm the choice needs (e.g. touch-down
-                 detection on), applied once before the runs (None: unchanged);
-    report    -- ``f(source) -> dict`` of extra per-run keys from the source after the
-                 run (``source`` is None if the runner never built it).
-
-    Adding a source is one entry in ``FOOTHOLD_SOURCES``.
-    """
-
-    def __init__(self, help: str, note: Optional[str] = None,
-                 source: Optional[Callable[[Any, Any], Any]] = None,
-                 configure: Optional[Callable[[Any], Any]] = None,
-                 report: Optional[Callable[[Any], Dict[str, Any]]] = None):
-        self.help, self.note, self.source = help, note, source
-        self.configure, self.report = configure, report
-
-
-def _oracle(part: str) -> Callable[[Any, Any], Any]:
-    def make(sim: Any, cfg: Any) -> Any:
-        from hexapod.tools.foothold_oracle import OracleFootholds
-        return OracleFootholds(sim, part=part)
-    return make
-
-
-def _oracle_report(src: Any) -> Dict[str, Any]:
-    return {"oracle_max_dz_mm": round(src.max_abs_dz * 1e3, 1) if src is not None else 0.0}
-
-
-FOOTHOLD_SOURCES: Dict[str, FootholdChoice] = {
-    "plane": FootholdChoice("the controller as it is: every foot on the stance plane"),
-    "contact": FootholdChoice(
-        "touch-down detection with the simulated foot contact sensors (touchdown.enabled, "
-        "firmware_py/touchdown.py)",
-        note="footholds=contact: touch-down detection with the simulated foot contact "
-             "sensors (touchdown.enabled); the Muto has none",
-        configure=lambda cfg: cfg.with_touchdown(enabled=True)),
-    "oracle": FootholdChoice(
-        "DIAGNOSTIC, feet placed on the true simulated surface, swing feet following it "
-        "with the true body pose (a map: more than foot contact sensing gives, "
-        "tools/foothold_oracle.py)",
-        note="footholds=oracle: DIAGNOSTIC, the feet are placed on the true simulated "
-             "surface and swing feet follow it with the true body pose: a map, more than "
-             "touch-down detection gives; the robot has no foot contact sensing",
-        source=_oracle("residual"), report=_oracle_report),
-    "oracle-slope": FootholdChoice(
-        "DIAGNOSTIC, stance plane tilted to the true local ground slope",
-        note="footholds=oracle-slope: DIAGNOSTIC, the stance plane is tilted to the "
-             "best-fit plane of the true simulated surface under the feet (a perfect "
-             "ground-slope estimate)",
-        source=_oracle("plane"), report=_oracle_report),
-}
-FOOTHOLDS = tuple(FOOTHOLD_SOURCES)
-
-
 def foothold_choice(name: str) -> FootholdChoice:
     if name not in FOOTHOLD_SOURCES:
         raise ValueError("footholds: expected %s, got %r" % (" or ".join(FOOTHOLD_SOURCES),
@@ -441,9 +389,6 @@ def with_footholds(cfg: Any, runner: Runner, name: str) -> Tuple[Any, Runner]:
             r.update(choice.report(made[-1] if made else None))
         return r
     return cfg, run
-
-
-FEET = ("clean", "fsr", "switch")
 
 
 def with_feet(cfg: Any, feet: str) -> Tuple[Any, Optional[Dict[str, Any]]]:

@@ -48,18 +48,15 @@ import time
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 from hexapod.tools import experiments as ex
+from hexapod.tools.experiment_choices import (CROSSINGS, DEFAULT_REPRESENTATIVE,  # noqa: F401
+                                               DEFAULT_RIDGES, DEFAULT_STEPS, DEFAULT_VALLEYS,
+                                               ROOFS)
 
-DEFAULT_RIDGES = (10.0, 20.0, 30.0, 45.0)
-DEFAULT_VALLEYS = (135.0, 150.0, 165.0, 175.0)
-DEFAULT_STEPS = (-30.0, -20.0, -10.0, -5.0, 5.0, 10.0, 20.0, 30.0)
-ROOFS = ("level", "4/12")
-CROSSINGS = {"straight": 0.0, "oblique": 45.0}
 OBLIQUE_WIDTH = 3.0
 REFERENCE_DISTANCES = (0.8, 1.2)
 CLASSES = ("success", "clean_stop", "stop_foot_up", "stuck", "foot_off_roof", "fell")
 FAILURE_CLASSES = CLASSES[1:]
 SERIES_DT = 0.05
-DEFAULT_REPRESENTATIVE = "ridge30-level-straight"
 
 Progress = Optional[Callable[[int, int, Dict[str, Any]], None]]
 
