@@ -17,8 +17,8 @@ of every case and arm uses seed ``seed + k``, so the arms are paired and a
 whole experiment is deterministic given ``seed``.
 
 The foothold source of a run (``transitions(footholds=...)``, ``--footholds``) is an entry
-of ``FOOTHOLD_SOURCES`` (a factory ``f(sim, cfg) -> FootholdSource`` and the config arm it
-needs); the foot sensor model (``feet=``, ``--feet``) is ``clean`` (the simulator's clean
+of ``FOOTHOLD_SOURCES`` (``tools/experiment_choices.py``: a factory ``f(sim, cfg) ->
+FootholdSource`` and the config arm it needs); the foot sensor model (``feet=``, ``--feet``) is ``clean`` (the simulator's clean
 contacts, as ``hexapod sim`` without ``--feet``), ``fsr`` or ``switch``
 (``sim_hal/foot_sensors.py``). The generality sweep is ``tools/sweep.py``.
 
