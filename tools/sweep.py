@@ -4,7 +4,7 @@ Every member of the transition family (``sim_hal.terrain.family_scene``) -- ridg
 (change of direction, deg), valleys (dihedral, deg), steps up and down (mm) -- on a
 level roof and on a 4/12 pitch, crossed square-on (``straight``) and at 45 deg
 (``oblique``), for each arm (``tools/experiments.ARMS``), with one foothold source
-(``--footholds``, ``experiments.FOOTHOLD_SOURCES``) and one foot sensor model
+(``--footholds``, ``experiment_choices.FOOTHOLD_SOURCES``) and one foot sensor model
 (``--feet``), ``trials`` paired seeds each (trial k of every case and arm: seed
 ``seed + k``). Every run is ``tools.sim_runs.run_walk`` from the start line to the goal
 line (0.8 m further on in y), stopped ``timeout`` s after walking starts.
@@ -14,7 +14,7 @@ Choices (the issue leaves them open; all are parameters):
 * Oblique cases turn the robot, not the roof: it starts yawed 45 deg in the approach
   face and walks diagonally (``family_scene(yaw=45)``; the start and goal lines stay
   the same, the walk between them is ~1.13 m). On a 4/12 approach the diagonal walk
-  drifts across the slope (about 1.1 m sideways by the goal line, measured), so the
+  drifts across the slope (about 1.1 m sideways by the end of a run, measured), so the
   oblique cases use a ``OBLIQUE_WIDTH`` = 3.0 m wide platform (straight: the 2.0 m
   one of the named scenes) to keep the robot on the roof.
 * The flat reference: per arm and seed, the same controller walks ``flat`` ground
