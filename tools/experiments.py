@@ -16,6 +16,12 @@ Trials differ only by the simulator seed (IMU noise and gyro bias); trial k
 of every case and arm uses seed ``seed + k``, so the arms are paired and a
 whole experiment is deterministic given ``seed``.
 
+The foothold source of a run (``transitions(footholds=...)``, ``--footholds``) is an entry
+of ``FOOTHOLD_SOURCES`` (``tools/experiment_choices.py``: a factory ``f(sim, cfg) ->
+FootholdSource`` and the config arm it needs); the foot sensor model (``feet=``, ``--feet``) is ``clean`` (the simulator's clean
+contacts, as ``hexapod sim`` without ``--feet``), ``fsr`` or ``switch``
+(``sim_hal/foot_sensors.py``). The generality sweep is ``tools/sweep.py``.
+
 Choices the paper leaves open (written down here and in the output):
 
 * Test 1 distance: the paper walks 3.0 m on a 3.0 m platform. Our roofs
@@ -42,7 +48,10 @@ import platform
 import sys
 import tempfile
 import time
-from typing import Any, Callable, Dict, List, Optional, Sequence
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+from hexapod.tools.experiment_choices import (FEET, FOOTHOLD_SOURCES,  # noqa: F401
+                                               FOOTHOLDS, FootholdChoice)
 
 ARMS: Dict[str, Dict[str, str]] = {
     "ours": {"controller": "fuzzy", "swing": "bezier"},
@@ -217,7 +226,8 @@ def run_parallel(tasks: List[Any], jobs: int = 1, done: Optional[Callable[[int, 
 def _run_cases(cfg, experiment: str, cases: List[Dict[str, Any]], arms: Sequence[str],
                trials: int, seed: int, runner: Runner, progress: Progress,
                out: Optional[str], meta: Dict[str, Any], jobs: int = 1,
-               sim_overrides: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
+               sim_overrides: Optional[Dict[str, Any]] = None,
+               feet: str = "clean") -> Dict[str, Any]:
     """Run every case x arm x trial; return the experiment's JSON-ready result.
 
     ``out`` (if given) is rewritten atomically after every run with the runs so
@@ -227,6 +237,10 @@ def _run_cases(cfg, experiment: str, cases: List[Dict[str, Any]], arms: Sequence
     if trials < 1:
         raise ValueError("trials must be >= 1, got %d" % trials)
     arms = check_arms(arms)
+    cfg, feet_overrides = with_feet(cfg, feet)
+    if feet_overrides:
+        sim_overrides = dict(sim_overrides or {}, **feet_overrides)
+    meta = dict(meta, feet=feet)
     import dataclasses
     result: Dict[str, Any] = dict(meta, experiment=experiment, arms={a: ARMS[a] for a in arms},
                                   trials=trials, seeds=[seed + k for k in range(trials)],
@@ -309,7 +323,8 @@ def slopes(cfg, trials: int = 5, pitches: Sequence[float] = (2, 4, 6), distance:
            speed: float = 0.1, arms: Sequence[str] = DEFAULT_ARMS, seed: int = 0,
            time_factor: float = 1.5, runner: Optional[Runner] = None, progress: Progress = None,
            out: Optional[str] = None, jobs: int = 1, friction: Optional[float] = None,
-           sim_overrides: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
+           sim_overrides: Optional[Dict[str, Any]] = None,
+           feet: str = "clean") -> Dict[str, Any]:
     """Paper Test 1: ascend each roof pitch N/12 at ``speed`` for ``distance`` (capped)."""
     from hexapod.sim_hal import make_terrain
     import dataclasses
@@ -343,26 +358,49 @@ def slopes(cfg, trials: int = 5, pitches: Sequence[float] = (2, 4, 6), distance:
                       for c in cases],
             "notes": notes}
     return _run_cases(cfg, "slopes", cases, arms, trials, seed, runner or _default_runner(),
-                      progress, out, meta, jobs=jobs, sim_overrides=sim_overrides)
+                      progress, out, meta, jobs=jobs, sim_overrides=sim_overrides, feet=feet)
 
 
-FOOTHOLDS = ("plane", "contact", "model", "oracle", "oracle-slope")
+def foothold_choice(name: str) -> FootholdChoice:
+    if name not in FOOTHOLD_SOURCES:
+        raise ValueError("footholds: expected %s, got %r" % (" or ".join(FOOTHOLD_SOURCES),
+                                                             name))
+    return FOOTHOLD_SOURCES[name]
 
 
-def _oracle_runner(runner: Runner, part: str) -> Runner:
-    """The runner with the simulator's ground truth as the foothold source."""
-    def run(*a: Any, **k: Any) -> Dict[str, Any]:
-        from hexapod.tools.foothold_oracle import OracleFootholds
+def with_footholds(cfg: Any, runner: Runner, name: str) -> Tuple[Any, Runner]:
+    """The config and runner of foothold choice ``name`` (``FOOTHOLD_SOURCES``)."""
+    choice = foothold_choice(name)
+    if choice.configure is not None:
+        cfg = choice.configure(cfg)
+    if choice.source is None:
+        return cfg, runner
+    make = choice.source
+
+    def run(run_cfg: Any, *a: Any, **k: Any) -> Dict[str, Any]:
         made: List[Any] = []
 
         def source(sim: Any) -> Any:
-            made.append(OracleFootholds(sim, part=part))
+            made.append(make(sim, run_cfg))
             return made[-1]
 
-        r = runner(*a, footholds=source, **k)
-        r["oracle_max_dz_mm"] = round(made[-1].max_abs_dz * 1e3, 1) if made else 0.0
+        r = runner(run_cfg, *a, footholds=source, **k)
+        if choice.report is not None:
+            r.update(choice.report(made[-1] if made else None))
         return r
-    return run
+    return cfg, run
+
+
+def with_feet(cfg: Any, feet: str) -> Tuple[Any, Optional[Dict[str, Any]]]:
+    """The config and ``SimHal`` overrides of foot sensor model ``feet``: ``clean`` (what
+    ``hexapod sim`` uses without --feet: the simulator's clean force-threshold contacts,
+    ``SimFootContacts``) or ``fsr`` / ``switch`` (``sim_hal/foot_sensors.py``, with
+    ``foot_sensors.kind`` set as ``hexapod sim --feet`` does)."""
+    if feet not in FEET:
+        raise ValueError("feet: expected %s, got %r" % (" or ".join(FEET), feet))
+    if feet == "clean":
+        return cfg, None
+    return cfg.with_foot_sensors(kind=feet), {"feet": feet}
 
 
 def transitions(cfg, trials: int = 10, terrains: Sequence[str] = TRANSITIONS,
@@ -370,7 +408,8 @@ def transitions(cfg, trials: int = 10, terrains: Sequence[str] = TRANSITIONS,
                 seed: int = 0, runner: Optional[Runner] = None, progress: Progress = None,
                 out: Optional[str] = None, footholds: str = "plane", jobs: int = 1,
                 friction: Optional[float] = None,
-                sim_overrides: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
+                sim_overrides: Optional[Dict[str, Any]] = None,
+                feet: str = "clean") -> Dict[str, Any]:
     """Paper Test 2: cross each transition from its start line to its goal line.
 
     ``footholds``: ``plane`` (the controller as it is: every foot on the stance
@@ -386,15 +425,7 @@ def transitions(cfg, trials: int = 10, terrains: Sequence[str] = TRANSITIONS,
     from hexapod.sim_hal import make_terrain
     if not speed > 0 or not timeout > 0:
         raise ValueError("speed and timeout must be > 0 (got %g m/s, %g s)" % (speed, timeout))
-    if footholds not in FOOTHOLDS:
-        raise ValueError("footholds: expected %s, got %r" % (" or ".join(FOOTHOLDS), footholds))
-    run = runner or _default_runner()
-    if footholds in ("contact", "model"):
-        cfg = cfg.with_touchdown(enabled=True)
-        if footholds == "model":
-            cfg = cfg.with_ground_model(enabled=True)
-    elif footholds != "plane":
-        run = _oracle_runner(run, "plane" if footholds == "oracle-slope" else "residual")
+    cfg, run = with_footholds(cfg, runner or _default_runner(), footholds)
     cases = []
     for name in terrains:
         if name not in TRANSITIONS + EXTRA_TRANSITIONS:
@@ -410,20 +441,11 @@ def transitions(cfg, trials: int = 10, terrains: Sequence[str] = TRANSITIONS,
             "notes": ["success = reached the goal line with outcome ok; crossing time = start "
                       "of walking at the start line to the body crossing the goal line, mean "
                       "over successful trials; a run is stopped after %g s" % timeout]}
-    if footholds == "oracle-slope":
-        meta["notes"].append("footholds=oracle-slope: DIAGNOSTIC, the stance plane is tilted "
-                             "to the best-fit plane of the true simulated surface under the "
-                             "feet (a perfect ground-slope estimate)")
-    if footholds == "contact":
-        meta["notes"].append("footholds=contact: touch-down detection with the simulated "
-                             "foot contact sensors (touchdown.enabled); the Muto has none")
-    if footholds == "oracle":
-        meta["notes"].append("footholds=oracle: DIAGNOSTIC, the feet are placed on the true "
-                             "simulated surface and swing feet follow it with the true body "
-                             "pose: a map, more than touch-down detection gives; the robot "
-                             "has no foot contact sensing")
+    note = FOOTHOLD_SOURCES[footholds].note
+    if note:
+        meta["notes"].append(note)
     return _run_cases(cfg, "transitions", cases, arms, trials, seed, run, progress, out, meta,
-                      jobs=jobs, sim_overrides=sim_overrides)
+                      jobs=jobs, sim_overrides=sim_overrides, feet=feet)
 
 
 # ------------------------------------------------------------------ formatting
