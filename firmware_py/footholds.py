@@ -20,6 +20,7 @@ what the robot knows about the ground:
 Functions here update the controller state they are given in place (gait
 state, touch-down state, latched faults) and return fresh arrays.
 """
+import math
 from typing import TYPE_CHECKING, NamedTuple, Optional, Tuple
 
 import numpy as np
@@ -75,6 +76,10 @@ class FootholdSource:
 
     def observe(self, observation: FootholdObservation) -> None:
         """The feet after touch-down (evidence for a source that learns); default none."""
+
+    def crease(self) -> float:
+        """rad, the sharpest change of surface direction the source knows of (0: none)."""
+        return 0.0
 
     def copy(self) -> "FootholdSource":
         return self
@@ -234,4 +239,19 @@ def walk(s: "ControllerState", vx: float, vy: float, wz: float, contacts: Option
     out, support = touchdown_place(s, feet, stance, contacts, dt, expect)
     src.observe(FootholdObservation(s.t, out, support, stance, s.td.landed.copy(), s.pose,
                                     s.pivot, q.rotation))
+    _check_crease(s, src)
     return out, support
+
+
+def _check_crease(s: "ControllerState", src: FootholdSource) -> None:
+    """A crease sharper than ``ground_model.max_crease_deg`` (the ridge of a 30 deg roof
+    is a 60 deg change) is beyond what the gait can step over: the first feet that
+    felt it stop the walk (fault ``crease``, HOLD) before the body follows them over it
+    (it did: falls on ridge-30/-30 without this check)."""
+    if "crease" in s.sup.latched:
+        return
+    a = src.crease()
+    limit = s.params.cfg.ground_model.max_crease
+    if a > limit:
+        s.sup.latch("crease", "a crease of %.0f deg ahead (more than %.0f deg)"
+                    % (math.degrees(a), math.degrees(limit)))

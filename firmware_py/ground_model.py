@@ -385,17 +385,30 @@ class GroundFootholds(FootholdSource):
                 self.model.add(pts, near=self.pos)
         self.was_landed[:] = o.landed
 
+    def crease(self) -> float:
+        """rad, the sharpest change of surface direction between two facets the model
+        holds (0 for one facet): facets of three points or more, the angle between their
+        normals."""
+        fs = [f for k, f in enumerate(self.model.facets) if (self.model.facet_of == k).sum() >= 3]
+        if len(fs) < 2:
+            return 0.0
+        n = np.array([[-f.coef[1], -f.coef[2], 1.0] for f in fs])
+        n /= np.linalg.norm(n, axis=1)[:, None]
+        c = np.clip(n @ n.T, -1.0, 1.0)
+        return float(np.arccos(c.min()))
+
     def _relocalize(self, pts: np.ndarray) -> float:
         """Vertical drift correction (m) from touch-downs on known ground: where a foot
         lands within ``facet_tol`` of the model's prediction, the difference is the
         odometry's drift since that ground was felt (feet that slip down a roof, the
         attitude error); ``relocalize_gain`` of it moves the robot (its position and
         anchors) back onto the map. A surprise (further off) is new ground, not drift."""
+        gain = self.p.relocalize_gain
         r = pts[:, 2] - self.model.height(pts[:, :2])
         known = np.abs(r) <= self.p.facet_tol
-        if not known.any():
+        if not known.any() or gain == 0.0:
             return 0.0
-        c = -self.p.relocalize_gain * float(r[known].mean())
+        c = -gain * float(r[known].mean())
         self.pos[2] += c
         self.anchor[:, 2] += c
         return c

@@ -44,6 +44,8 @@ Faults (name: trigger -> action, latched?)
                   (controller, touchdown.fault_ticks)
     footholds     the foothold source gave heights that are not 6 finite values
                   (controller, footholds.py)                       -> HOLD, latched
+    crease        the ground model felt a crease sharper than
+                  ground_model.max_crease_deg ahead (footholds.py) -> HOLD, latched
 
 A latched fault stays until ``clear_faults`` (the operator's "reset"
 command); while latched its action holds. The tilt and margin checks run only
@@ -68,6 +70,7 @@ FAULT_ACTION = {
     "foothold": HOLD,
     "contacts": HOLD,
     "footholds": HOLD,
+    "crease": HOLD,
     "slope": NONE,         # the controller removes the downhill walk (slope.py)
     "slip": HOLD,
 }

@@ -249,3 +249,19 @@ def test_the_body_leans_toward_the_ground_ahead_only_with_margin_to_spare(cfg):
     assert footholds._lean_ahead(s)
     s.margin = cfg.ground_model.ahead_margin - 0.01
     assert not footholds._lean_ahead(s)
+
+
+def test_a_crease_sharper_than_the_limit_stops_the_walk(cfg):
+    """The ridge of a 30 deg roof (a 60 deg change) felt by the front feet: fault
+    ``crease`` (HOLD); the paper's 30 deg ridge does not trip it."""
+    from hexapod.firmware_py import controller, footholds
+    for a0, a1, tripped in ((15.0, -15.0, False), (30.0, -30.0, True)):
+        s = controller.init_controller(cfg)
+        m = s.footholds.model
+        rng = np.random.default_rng(6)
+        roof = _crease(a0, a1)
+        m.add_plane(_touchdowns(rng, 6, 0.1, 0.3, roof))
+        m.add(_touchdowns(rng, 8, 0.3, 0.47, roof))
+        m.add(_touchdowns(rng, 6, 0.53, 0.7, roof))
+        footholds._check_crease(s, s.footholds)
+        assert ("crease" in s.sup.latched) == tripped, math.degrees(s.footholds.crease())
