@@ -20,6 +20,7 @@ class Truth:
                                                        "%s_foot" % leg.name) for leg in legs])
         foot_geoms = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "%s_foot" % leg.name)
                       for leg in legs]
+        self._foot_bodies = np.array([m.geom_bodyid[g] for g in foot_geoms])
         self._geom_leg = np.full(m.ngeom, -1, int)
         for i, gid in enumerate(foot_geoms):
             self._geom_leg[gid] = i
@@ -65,6 +66,21 @@ class Truth:
     def foot_positions(self) -> np.ndarray:
         """(6, 3) foot sphere centres, world, m."""
         return self._sim.data.site_xpos[self._foot_sites].copy()
+
+    def foot_frames(self):
+        """((6, 3), (6, 3, 3)): origin and rotation (body -> world) of the body each foot
+        sphere is fixed to (the tibia), to follow a material point of the foot."""
+        d = self._sim.data
+        b = self._foot_bodies
+        return d.xpos[b].copy(), d.xmat[b].reshape(-1, 3, 3).copy()
+
+    def foot_contact_points(self) -> np.ndarray:
+        """(6, 3) the point of each foot sphere nearest the surface below it (centre minus
+        the foot radius along the terrain normal), world, m."""
+        s = self._sim
+        f = self.foot_positions()
+        n = np.array([s.terrain.normal(x, y) for x, y in f[:, :2]])
+        return f - s.cfg.geometry.foot_radius * n
 
     def foot_touch(self) -> np.ndarray:
         """(6,) touch sensor readings (normal force sums), N."""

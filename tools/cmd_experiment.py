@@ -8,6 +8,12 @@
                                    [--footholds plane|contact|oracle|oracle-slope] [--seed 0]
                                    [--jobs N] [--sim-preset default|fast|legacy] [--json]
                                    [--out results.json]
+    hexapod experiment envelope [--trials 5] [--pitches 0,1,...,8] [--directions up,down,...]
+                                [--gaits tripod] [--arms ours] [--walk heading|body]
+                                [--distance 1.0] [--speed 0.1] [--yaw-rate 20]
+                                [--stand-time 60] [--jobs N] [--out results.json]
+                                [--png envelope.png] [--from results.json] [--json]
+                                (issue 11: the rated envelope, ``tools/envelope.py``)
 
 Progress (one line per run) goes to stderr, the table (or ``--json``) to
 stdout; ``--out`` is rewritten atomically after every run, ``complete: true``
@@ -94,7 +100,46 @@ def register(sub: "argparse._SubParsersAction") -> None:
     v.add_argument("--from", dest="from_json", metavar="PATH",
                    help="do not run: re-analyse, report and plot a saved result")
     v.set_defaults(func=run_sensitivity)
+    _register_envelope(esub)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+def _register_envelope(esub: "argparse._SubParsersAction") -> None:
+    e = esub.add_parser("envelope", help="issue 11: the rated envelope, pitch x direction x "
+                                         "gait (tools/envelope.py)")
+    e.add_argument("--trials", type=int, default=5, help="seeds per cell (default 5)")
+    e.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    e.add_argument("--pitches", default="0,1,2,3,4,5,6,7,8",
+                   help="roof pitches N of N/12 (default 0..8)")
+    e.add_argument("--directions", default="up,down,across-left,across-right,diag-up,"
+                                           "diag-down,turn,stand",
+                   help="comma list of up, down, across-left, across-right, diag-up, "
+                        "diag-down, turn, stand (default all)")
+    e.add_argument("--gaits", default="tripod", help="comma list of tripod, ripple, wave "
+                                                     "(default tripod)")
+    e.add_argument("--arms", default="ours", help="comma list of ours, baseline, off "
+                                                  "(default ours)")
+    e.add_argument("--walk", choices=("heading", "body"), default="heading",
+                   help="heading: face the direction and walk forward (default); body: "
+                        "face up the roof and walk the direction in the body frame")
+    e.add_argument("--distance", type=float, default=1.0,
+                   help="distance to make good along the direction, m (default 1.0)")
+    e.add_argument("--speed", type=float, default=0.1, help="walking speed, m/s (default 0.1)")
+    e.add_argument("--yaw-rate", type=float, default=20.0,
+                   help="turning in place: yaw rate, deg/s; one full turn (default 20)")
+    e.add_argument("--stand-time", type=float, default=60.0,
+                   help="stand: seconds standing still with the controller (default 60)")
+    e.add_argument("--friction", type=float, default=0.8, help="roof mu (default 0.8)")
+    e.add_argument("--jobs", type=int, default=1, help="processes (default 1)")
+    e.add_argument("--sim-preset", default="default", help="simulator preset (default)")
+    e.add_argument("--out", metavar="PATH", help="write the JSON result here (atomically, "
+                                                 "after every run)")
+    e.add_argument("--png", metavar="PATH", help="write the heat-map picture here")
+    e.add_argument("--from", dest="from_json", metavar="PATH",
+                   help="do not run: table and picture of a saved result")
+    e.add_argument("--json", action="store_true", help="print the result as JSON")
+    e.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    e.set_defaults(func=run_envelope)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -173,4 +218,46 @@ def run_sensitivity(args: argparse.Namespace) -> int:
     if args.plots:
         for path in sv.plot(result, args.plots):
             print("plot: %s" % path)
+    return 0
+
+
+def run_envelope(args: argparse.Namespace) -> int:
+    from hexapod.firmware_py.config import load_robot_config
+    from hexapod.tools.cli import CommandError, require_sim
+    require_sim("the envelope experiment")
+    from hexapod.tools import envelope as ev
+    for path in (args.out, args.png):
+        if path and not os.path.isdir(os.path.dirname(os.path.abspath(path))):
+            raise CommandError("folder of %s does not exist" % path)
+    try:
+        if args.from_json:
+            with open(args.from_json, encoding="utf-8") as fh:
+                result = json.load(fh)
+        else:
+            if args.trials < 1 or args.jobs < 1:
+                raise ValueError("--trials and --jobs must be >= 1")
+            from hexapod.sim_hal import apply_preset
+            cfg = apply_preset(load_robot_config(args.config), args.sim_preset)
+            result = ev.envelope(
+                cfg, pitches=_list(args.pitches, "--pitches", float),
+                directions=_list(args.directions, "--directions"),
+                gaits=_list(args.gaits, "--gaits"), arms=_list(args.arms, "--arms"),
+                trials=args.trials, seed=args.seed, walk=args.walk, distance=args.distance,
+                speed=args.speed, yaw_rate_dps=args.yaw_rate, stand_time=args.stand_time,
+                friction=args.friction, jobs=args.jobs, out=args.out,
+                progress=None if args.quiet else ev.print_progress)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from exc
+    if args.png:
+        from hexapod.tools import envelope_plot
+        envelope_plot.plot(result, args.png)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        from hexapod.tools import envelope_plot
+        print(envelope_plot.format_table(result))
+        for label, path in (("results", args.out), ("picture", args.png)):
+            if path:
+                print("%s: %s" % (label, path))
+    sys.stdout.flush()
     return 0
