@@ -52,7 +52,12 @@ Per run (all from simulator ground truth, never from the controller's estimate):
   ``slip_max_per_m`` / ``slip_mean_per_m`` the worst foot / the mean over feet;
 * ``creep_downhill_mm``: body displacement down the slope that the walk did not ask
   for: the part of the displacement off the walking direction, projected down the
-  slope (across and diagonal walks: sliding down; up / down walks: 0 by definition);
+  slope (across and diagonal walks: sliding down; up / down walks: 0 by definition,
+  their stance slip says whether they slide; the table and picture leave them blank);
+  turn and stand also ``creep_downhill_settled_mm``, the body's downhill motion from
+  ``CREEP_SETTLE`` (5) s after ready to the end (without the first posture
+  correction, which tilts the body over its feet and so moves it a few cm), and stand
+  ``feet_downhill_mm``, the mean downhill motion of the feet (the support sliding);
   turn and stand: the whole body displacement down the slope; ``creep_mm`` the length
   of the off-path (turn, stand: whole) displacement;
 * ``margin_min_mm``: minimum McGhee-Frank stability margin from the true foot positions
@@ -95,6 +100,7 @@ EDGE_MARGIN = 0.45       # m: the body centre stays this far from every roof edg
 SETTLE = 2.0             # s after the goal with a zero command
 AFTER_STOP = 8.0         # s observed after a latched fault / sit / disarm before stopping
 MIN_WALK_FOR_RATE = 0.1  # m: slip per metre only for runs that made this much good
+CREEP_SETTLE = 5.0       # s after ready: ``creep_downhill_settled_mm`` starts here
 TOUCHDOWN_TICKS = 3      # slip in the first ticks of a stance phase: ``slip_touchdown_mm``
 Progress = Optional[Callable[[str], None]]
 
@@ -240,6 +246,8 @@ class _EnvelopeRun:
         self.states: Dict[str, int] = {}
         self.margins: List[float] = []
         self.p0: Optional[np.ndarray] = None
+        self.feet0: Optional[np.ndarray] = None
+        self.p_settled: Optional[np.ndarray] = None
         self.t0: Optional[float] = None
         self.goal_t: Optional[float] = None
         self.stop_t: Optional[float] = None
@@ -263,6 +271,7 @@ class _EnvelopeRun:
     def _on_ready(self, now: float) -> None:
         self.t0 = now
         self.p0 = self.sim.truth.body_position()
+        self.feet0 = self.sim.truth.foot_contact_points()
         self.prev_heading = self.heading()
 
     def _goal(self, now: float, pos: np.ndarray) -> bool:
@@ -281,6 +290,8 @@ class _EnvelopeRun:
         h = self.heading()
         self.turned += (h - self.prev_heading + math.pi) % (2 * math.pi) - math.pi
         self.prev_heading = h
+        if self.p_settled is None and now - self.t0 >= CREEP_SETTLE:
+            self.p_settled = truth.body_position()
         if rec.state in ON_FEET:
             self.margins.append(stability.stability_margin(
                 truth.foot_positions(), rec.stance, np.eye(3), truth.cog()))
@@ -314,6 +325,15 @@ class _EnvelopeRun:
         return now - self.t0 < self.limits["timeout"]
 
 
+def _feet_downhill(run: "_EnvelopeRun", level: bool) -> Optional[float]:
+    """Stand: mean downhill displacement of the feet's contact points (the support
+    sliding), mm; None for the other directions, a level roof or a fall."""
+    if level or run.case.direction != "stand" or run.feet0 is None or run.fell:
+        return None
+    d = run.sim.truth.foot_contact_points() - run.feet0
+    return round(-float(np.mean(d @ run.eu)) * 1e3, 2)
+
+
 def _run_metrics(run: _EnvelopeRun, pitch: float) -> Dict[str, Any]:
     """The per-run summary (module doc) from a finished ``_EnvelopeRun``."""
     truth = run.sim.truth
@@ -342,6 +362,11 @@ def _run_metrics(run: _EnvelopeRun, pitch: float) -> Dict[str, Any]:
         "slip_mean_per_m": round(float(net.mean()) / walked, 2) if rate else None,
         "creep_downhill_mm": None if level else round(-float(off @ run.eu) * 1e3, 2),
         "creep_mm": round(float(np.linalg.norm(off)) * 1e3, 2),
+        "creep_downhill_settled_mm": None if level or run.p_settled is None
+        or run.dir3 is not None else round(-float((p1 - run.p_settled) @ run.eu) * 1e3, 2),
+        "feet_downhill_mm": _feet_downhill(run, level),
+        "slip_touchdown_max_per_m": round(float(run.slip.touchdown.max()) * 1e3 / walked, 2)
+        if rate else None,
         "margin_min_mm": round(min(margins) * 1e3, 1) if margins else None,
         "margin_mean_mm": round(float(np.mean(margins)) * 1e3, 1) if margins else None,
         "ridge_increase_mm": None if level else round(run.actions.worst * 1e3, 2),
@@ -429,6 +454,9 @@ def aggregate(runs: List[Dict[str, Any]]) -> Dict[str, Any]:
         "slip_max_mm": _agg(_vals(runs, "slip_max_mm"), "max"),
         "slip_max_mm_mean": _agg(_vals(runs, "slip_max_mm"), "mean"),
         "creep_downhill_max_mm": _agg(_vals(runs, "creep_downhill_mm"), "max"),
+        "creep_downhill_settled_max_mm": _agg(_vals(runs, "creep_downhill_settled_mm"), "max"),
+        "feet_downhill_max_mm": _agg(_vals(runs, "feet_downhill_mm"), "max"),
+        "slip_touchdown_max_per_m_mean": _agg(_vals(runs, "slip_touchdown_max_per_m"), "mean"),
         "creep_downhill_mean_mm": _agg(_vals(runs, "creep_downhill_mm"), "mean"),
         "creep_max_mm": _agg(_vals(runs, "creep_mm"), "max"),
         "margin_min_mm": _agg(_vals(runs, "margin_min_mm"), "mean", 1),

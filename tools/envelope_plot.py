@@ -43,8 +43,22 @@ def slip_value(cell: Dict[str, Any]) -> Tuple[Optional[float], str]:
     return cell.get("slip_max_per_m_mean"), "mm/m"
 
 
+def creep_value(cell: Dict[str, Any]) -> Optional[float]:
+    """Worst downhill body creep of a cell: walks across / diagonally off their path;
+    turn and stand from 5 s after ready (``creep_downhill_settled_mm``); None for up /
+    down walks (0 by definition)."""
+    if cell["direction"] in ("up", "down"):
+        return None
+    if cell["direction"] in ("turn", "stand"):
+        return cell.get("creep_downhill_settled_max_mm")
+    return cell.get("creep_downhill_max_mm")
+
+
 def _fmt(v: Optional[float], f: str = "%.1f") -> str:
-    return "-" if v is None else f % v
+    if v is None:
+        return "-"
+    s = f % v
+    return s[1:] if s.startswith("-") and not s.strip("-0.") else s      # no "-0"
 
 
 def _table(cells: Dict[Tuple[str, float], Any], dirs: List[str], pitches: List[float],
@@ -75,8 +89,12 @@ def format_table(result: Dict[str, Any]) -> str:
         lines += _table(cells, dirs, pitches, head + "worst-foot stance slip, mm per m "
                         "(turn, stand: mm in total), mean over trials",
                         lambda c: _fmt(slip_value(c)[0]))
-        lines += _table(cells, dirs, pitches, head + "body creep downhill off the path, mm "
-                        "(worst trial)", lambda c: _fmt(c.get("creep_downhill_max_mm")))
+        lines += _table(cells, dirs, pitches, head + "body creep downhill off the path (turn, "
+                        "stand: from 5 s after ready), mm (worst trial)", lambda c: _fmt(creep_value(c)))
+        if ("stand", pitches[0]) in cells:
+            lines += _table(cells, ["stand"], pitches, head + "stand: mean downhill motion "
+                            "of the feet, mm (worst trial)",
+                            lambda c: _fmt(c.get("feet_downhill_max_mm")))
         lines += _table(cells, dirs, pitches, head + "downhill motion while a supervisor "
                         "action was active, mm (worst trial)",
                         lambda c: _fmt(c.get("ridge_increase_max_mm")))
@@ -110,11 +128,15 @@ def _panel(ax: Any, a: Any, dirs: List[str], pitches: List[float], title: str, c
     ax.set_yticklabels(dirs, fontsize=8)
     ax.set_xlabel("roof pitch", fontsize=8)
     ax.set_title(title, fontsize=9)
+    colours = im.cmap(im.norm(np.clip(a, vmin, vmax)))
     for i in range(len(dirs)):
         for j in range(len(pitches)):
             s = text(i, j)
             if s:
-                ax.text(j, i, s, ha="center", va="center", fontsize=6.5, color="black")
+                r, g, b = colours[i, j, :3]
+                dark = np.isfinite(a[i, j]) and 0.3 * r + 0.59 * g + 0.11 * b < 0.5
+                ax.text(j, i, s, ha="center", va="center", fontsize=6.5,
+                        color="white" if dark else "black")
     cb = fig.colorbar(im, ax=ax, fraction=0.046, pad=0.03)
     cb.set_label(label, fontsize=8)
     cb.ax.tick_params(labelsize=7)
@@ -141,8 +163,8 @@ def _row(fig: Any, ax: Any, tag: str, cells: Dict[Tuple[str, float], Any], dirs:
 
     def creep_text(i: int, j: int) -> str:
         c = cell(i, j)
-        v = None if c is None else c.get("creep_downhill_max_mm")
-        return "" if v is None else "%.0f" % v
+        v = creep_value(c) if c is not None else None
+        return "" if v is None else _fmt(v, "%.0f")
 
     _panel(ax[0], _grid(cells, dirs, pitches, lambda c: c["success_rate"]), dirs, pitches,
            "%s: success (runs, cause of failures)" % tag, "RdYlGn", 0.0, 1.0, succ_text,
@@ -151,8 +173,9 @@ def _row(fig: Any, ax: Any, tag: str, cells: Dict[Tuple[str, float], Any], dirs:
     _panel(ax[1], np.log10(np.maximum(slip, 0.1)), dirs, pitches,
            "%s: worst-foot stance slip, mm/m (turn, stand: mm)" % tag, "magma_r",
            -1.0, 3.0, slip_text, fig, "log10 slip (5 mm/m target = 0.7)")
-    creep = _grid(cells, dirs, pitches, lambda c: c.get("creep_downhill_max_mm"))
-    _panel(ax[2], creep, dirs, pitches, "%s: body creep downhill off the path, mm" % tag,
+    creep = _grid(cells, dirs, pitches, creep_value)
+    _panel(ax[2], creep, dirs, pitches, "%s: body creep downhill, mm (off the path; turn, stand: "
+           "after 5 s)" % tag,
            "Reds", 0.0, 100.0, creep_text, fig, "mm (worst trial; >100 saturates)")
 
 
