@@ -248,7 +248,7 @@ class _EnvelopeRun:
         self.p0: Optional[np.ndarray] = None
         self.feet0: Optional[np.ndarray] = None
         self.p_settled: Optional[np.ndarray] = None
-        self.t0: Optional[float] = None
+        self.t0 = math.nan                           # HAL time the robot was ready
         self.goal_t: Optional[float] = None
         self.stop_t: Optional[float] = None
         self.heading0 = 0.0
@@ -310,7 +310,7 @@ class _EnvelopeRun:
             return False
         if hc.t_ready is None:
             return not (hc.state.sup.latched or now > self.limits["arm_timeout"])
-        if self.t0 is None:
+        if self.p0 is None:
             self._on_ready(now)
         self._track(now, rec)
         stopped = bool(hc.state.sup.latched) or rec.state in (ctl.SITTING, ctl.DISARMED)
@@ -342,16 +342,16 @@ def _run_metrics(run: _EnvelopeRun, pitch: float) -> Dict[str, Any]:
     d = np.zeros(3) if run.p0 is None else p1 - run.p0
     d = d - (d @ run.en) * run.en                    # in the roof plane
     along = None if run.dir3 is None else float(d @ run.dir3)
-    off = d if run.dir3 is None else d - along * run.dir3
-    walked = along if along is not None else None
+    off = d if run.dir3 is None or along is None else d - along * run.dir3
+    walked = 0.0 if along is None else along
     net, path = run.slip.net * 1e3, run.slip.path * 1e3
-    rate = walked is not None and walked >= MIN_WALK_FOR_RATE
+    rate = along is not None and walked >= MIN_WALK_FOR_RATE
     margins = [m for m in run.margins if math.isfinite(m)]
     level = pitch == 0
     return {
         "distance_made_good_m": None if along is None else round(along, 4),
         "turned_deg": round(math.degrees(run.turned), 1),
-        "walk_time_s": None if run.t0 is None else round(run.t_last - run.t0, 3),
+        "walk_time_s": None if run.p0 is None else round(run.t_last - run.t0, 3),
         "reached": run.goal_t is not None,
         "goal_time_s": None if run.goal_t is None else round(run.goal_t - run.t0, 3),
         "slip_mm": [round(float(v), 2) for v in net],
