@@ -111,7 +111,8 @@ def _fake_run(cfg, case, seed, **kw):
             "turned_deg": 360.0 if case.direction == "turn" else 0.0,
             "slip_max_per_m": None if case.direction in ("turn", "stand") else 2.0 + seed,
             "slip_max_mm": 3.0, "creep_downhill_mm": 1.0 * seed, "creep_mm": 1.0,
-            "margin_min_mm": 50.0 - seed, "ridge_increase_mm": 0.0, "wall_s": 0.5}
+            "margin_min_mm": 50.0 - seed, "ridge_increase_mm": 0.0, "wall_s": 0.5,
+            "walk_time_s": 10.0 if ok else None}
 
 
 def test_grid_json_tables_and_picture_with_a_fake_runner(tmp_path):
@@ -129,6 +130,8 @@ def test_grid_json_tables_and_picture_with_a_fake_runner(tmp_path):
     assert up["slip_max_per_m_mean"] == 5.5 and up["margin_worst_mm"] == 46.0
     bad = cells[("wave", "turn", 8.0)]
     assert bad["success_rate"] == 0.0 and bad["falls"] == 2 and bad["faults"] == {"tilt": 2}
+    assert bad["stood"] == 0 and bad["margin_worst_mm"] is None     # never on its feet
+    assert ev.reaggregate(json.loads(json.dumps(res)))["results"] == res["results"]
     with open(out) as f:
         assert json.load(f) == json.loads(json.dumps(res)) and res["complete"] is True
     assert [p for p in os.listdir(str(tmp_path)) if p.endswith(".tmp")] == []

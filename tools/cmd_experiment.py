@@ -136,7 +136,8 @@ def _register_envelope(esub: "argparse._SubParsersAction") -> None:
                                                  "after every run)")
     e.add_argument("--png", metavar="PATH", help="write the heat-map picture here")
     e.add_argument("--from", dest="from_json", metavar="PATH",
-                   help="do not run: table and picture of a saved result")
+                   help="do not run: table and picture of a saved result (cells "
+                        "recomputed from its runs)")
     e.add_argument("--json", action="store_true", help="print the result as JSON")
     e.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     e.set_defaults(func=run_envelope)
@@ -232,7 +233,7 @@ def run_envelope(args: argparse.Namespace) -> int:
     try:
         if args.from_json:
             with open(args.from_json, encoding="utf-8") as fh:
-                result = json.load(fh)
+                result = ev.reaggregate(json.load(fh))
         else:
             if args.trials < 1 or args.jobs < 1:
                 raise ValueError("--trials and --jobs must be >= 1")

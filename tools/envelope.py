@@ -433,37 +433,63 @@ def _agg(xs: List[float], how: str, nd: int = 2) -> Optional[float]:
 
 
 def aggregate(runs: List[Dict[str, Any]]) -> Dict[str, Any]:
-    """Statistics of the trials of one cell (module doc)."""
+    """Statistics of the trials of one cell (module doc). The metrics are over the runs
+    that got onto their feet (``stood``): a run refused at arming has no walk."""
     n = len(runs)
     faults: Dict[str, int] = {}
     for r in runs:
         for f in r.get("faults") or []:
             faults[f] = faults.get(f, 0) + 1
     ok = sum(1 for r in runs if r.get("success"))
+    stood = [r for r in runs if r.get("walk_time_s") is not None]
+
+    def stat(key: str, how: str, nd: int = 2) -> Optional[float]:
+        return _agg(_vals(stood, key), how, nd)
+
     return {
         "trials": n, "successes": ok, "success_rate": round(ok / n, 4) if n else None,
         "outcomes": {o: sum(1 for r in runs if r.get("outcome") == o) for o in OUTCOMES},
+        "stood": len(stood),
         "falls": sum(1 for r in runs if r.get("fell")),
         "faults": faults,
-        "distance_mean_m": _agg(_vals(runs, "distance_made_good_m"), "mean", 3),
-        "distance_min_m": _agg(_vals(runs, "distance_made_good_m"), "min", 3),
-        "turned_min_deg": _agg(_vals(runs, "turned_deg"), "min", 1),
-        "slip_max_per_m": _agg(_vals(runs, "slip_max_per_m"), "max"),
-        "slip_max_per_m_mean": _agg(_vals(runs, "slip_max_per_m"), "mean"),
-        "slip_mean_per_m": _agg(_vals(runs, "slip_mean_per_m"), "mean"),
-        "slip_max_mm": _agg(_vals(runs, "slip_max_mm"), "max"),
-        "slip_max_mm_mean": _agg(_vals(runs, "slip_max_mm"), "mean"),
-        "creep_downhill_max_mm": _agg(_vals(runs, "creep_downhill_mm"), "max"),
-        "creep_downhill_settled_max_mm": _agg(_vals(runs, "creep_downhill_settled_mm"), "max"),
-        "feet_downhill_max_mm": _agg(_vals(runs, "feet_downhill_mm"), "max"),
-        "slip_touchdown_max_per_m_mean": _agg(_vals(runs, "slip_touchdown_max_per_m"), "mean"),
-        "creep_downhill_mean_mm": _agg(_vals(runs, "creep_downhill_mm"), "mean"),
-        "creep_max_mm": _agg(_vals(runs, "creep_mm"), "max"),
-        "margin_min_mm": _agg(_vals(runs, "margin_min_mm"), "mean", 1),
-        "margin_worst_mm": _agg(_vals(runs, "margin_min_mm"), "min", 1),
-        "ridge_increase_max_mm": _agg(_vals(runs, "ridge_increase_mm"), "max"),
+        "distance_mean_m": stat("distance_made_good_m", "mean", 3),
+        "distance_min_m": stat("distance_made_good_m", "min", 3),
+        "turned_min_deg": stat("turned_deg", "min", 1),
+        "slip_max_per_m": stat("slip_max_per_m", "max"),
+        "slip_max_per_m_mean": stat("slip_max_per_m", "mean"),
+        "slip_mean_per_m": stat("slip_mean_per_m", "mean"),
+        "slip_touchdown_max_per_m_mean": stat("slip_touchdown_max_per_m", "mean"),
+        "slip_max_mm": stat("slip_max_mm", "max"),
+        "slip_max_mm_mean": stat("slip_max_mm", "mean"),
+        "creep_downhill_max_mm": stat("creep_downhill_mm", "max"),
+        "creep_downhill_mean_mm": stat("creep_downhill_mm", "mean"),
+        "creep_downhill_settled_max_mm": stat("creep_downhill_settled_mm", "max"),
+        "feet_downhill_max_mm": stat("feet_downhill_mm", "max"),
+        "creep_max_mm": stat("creep_mm", "max"),
+        "margin_min_mm": stat("margin_min_mm", "mean", 1),
+        "margin_worst_mm": stat("margin_min_mm", "min", 1),
+        "ridge_increase_max_mm": stat("ridge_increase_mm", "max"),
         "wall_s": round(sum(float(r.get("wall_s") or 0.0) for r in runs), 1),
     }
+
+
+def reaggregate(result: Dict[str, Any]) -> Dict[str, Any]:
+    """The cells of a saved result recomputed from its runs with this code's
+    ``aggregate`` (the runs are the measurement; ``--from`` uses this)."""
+    cells: Dict[Tuple[Any, ...], List[Dict[str, Any]]] = {}
+    order: List[Tuple[Any, ...]] = []
+    for r in result["runs"]:
+        if r is None:
+            continue
+        key = (float(r["pitch"]), r["direction"], r["gait"], r["arm"], r.get("walk", "heading"))
+        if key not in cells:
+            cells[key] = []
+            order.append(key)
+        cells[key].append(r)
+    out = dict(result)
+    out["results"] = [dict(dataclasses.asdict(Case(*key)), **aggregate(cells[key]))
+                      for key in order]
+    return out
 
 
 def grid(pitches: Sequence[float], directions: Sequence[str], gaits: Sequence[str],

@@ -12,7 +12,8 @@ whole turn / stand (no distance to divide by), marked "mm".
 """
 from typing import Any, Dict, List, Optional, Tuple
 
-ABBREV = {"fell": "fell", "tilt": "tilt", "tilt_high": "tiltH", "margin": "marg", "ik": "ik"}
+ABBREV = {"tilt": "tilt", "tilt_high": "tilt_high", "stand_up": "no stand"}
+GAIT_ORDER = ("tripod", "ripple", "wave")
 
 
 def _cells(result: Dict[str, Any]) -> Dict[Tuple[str, str], Dict[Tuple[str, float], Any]]:
@@ -23,13 +24,21 @@ def _cells(result: Dict[str, Any]) -> Dict[Tuple[str, str], Dict[Tuple[str, floa
     return out
 
 
+def _group_key(item: Any) -> Tuple[int, str]:
+    (gait, arm), _ = item
+    return (GAIT_ORDER.index(gait) if gait in GAIT_ORDER else 99, arm)
+
+
 def cause(cell: Dict[str, Any]) -> str:
-    """Short reason of the failures of a cell: falls, else the most frequent fault,
-    else 'short' (did not make the distance in time)."""
+    """Short reason of the failures of a cell: falls, else refusals to stand up (a fault
+    when calibration ended: the roof's tilt above ``tilt_crouch_deg``), else the most
+    frequent fault, else 'short' (did not make the distance in time)."""
     if cell["successes"] == cell["trials"]:
         return ""
     if cell["falls"]:
         return "fell %d" % cell["falls"]
+    if cell["faults"].get("stand_up"):
+        return "no stand %d" % cell["faults"]["stand_up"]
     if cell["faults"]:
         name = max(sorted(cell["faults"]), key=lambda f: cell["faults"][f])
         return ABBREV.get(name, name)
@@ -81,7 +90,7 @@ def format_table(result: Dict[str, Any]) -> str:
                  result["params"]["distance"], result["params"]["speed"],
                  result["params"]["yaw_rate_dps"], result["params"]["stand_time"],
                  result["params"]["friction"])]
-    for (gait, arm), cells in sorted(_cells(result).items()):
+    for (gait, arm), cells in sorted(_cells(result).items(), key=_group_key):
         head = "gait %s, arm %s: " % (gait, arm)
         lines += _table(cells, dirs, pitches, head + "success (successes/trials, cause)",
                         lambda c: "%d/%d%s" % (c["successes"], c["trials"],
@@ -174,9 +183,9 @@ def _row(fig: Any, ax: Any, tag: str, cells: Dict[Tuple[str, float], Any], dirs:
            "%s: worst-foot stance slip, mm/m (turn, stand: mm)" % tag, "magma_r",
            -1.0, 3.0, slip_text, fig, "log10 slip (5 mm/m target = 0.7)")
     creep = _grid(cells, dirs, pitches, creep_value)
-    _panel(ax[2], creep, dirs, pitches, "%s: body creep downhill, mm (off the path; turn, stand: "
+    _panel(ax[2], np.log10(np.maximum(creep, 1.0)), dirs, pitches, "%s: body creep downhill, mm (off the path; turn, stand: "
            "after 5 s)" % tag,
-           "Reds", 0.0, 100.0, creep_text, fig, "mm (worst trial; >100 saturates)")
+           "Reds", 0.0, 3.0, creep_text, fig, "log10 mm, worst trial (5 mm = 0.7)")
 
 
 def plot(result: Dict[str, Any], path: str) -> str:
@@ -186,7 +195,7 @@ def plot(result: Dict[str, Any], path: str) -> str:
     import matplotlib.pyplot as plt
     pitches = [float(p) for p in result["pitches_n12"]]
     dirs = list(result["directions"])
-    groups = sorted(_cells(result).items())
+    groups = sorted(_cells(result).items(), key=_group_key)
     fig, axes = plt.subplots(len(groups), 3, figsize=(17, 0.55 * len(dirs) * len(groups) + 1.6),
                              squeeze=False)
     for row, ((gait, arm), cells) in enumerate(groups):
