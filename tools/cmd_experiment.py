@@ -234,6 +234,9 @@ def run_envelope(args: argparse.Namespace) -> int:
         if args.from_json:
             with open(args.from_json, encoding="utf-8") as fh:
                 result = ev.reaggregate(json.load(fh))
+            if args.out:
+                from hexapod.tools.experiments import write_json_atomic
+                write_json_atomic(args.out, result)
         else:
             if args.trials < 1 or args.jobs < 1:
                 raise ValueError("--trials and --jobs must be >= 1")
