@@ -298,9 +298,11 @@ ground_model:
                           # body turns to the ground ahead before the foot is down) ...
   ahead_margin_mm: 50     # ... while the stability margin is above this (leaning ahead
                           # tips the CoG over a crest: falls on ridge-30/-30 without it)
-  max_crease_deg: 50      # a crease sharper than this (change of surface direction) stops
+  max_crease_deg: 40      # a crease sharper than this (change of surface direction) stops
                           # the walk when felt (fault crease): the 60 deg ridge of a 30 deg
-                          # roof tipped the robot over it (the paper: 30, 45)
+                          # roof tipped the robot over it (1 of 10 runs at 50 deg, none at
+                          # 40). The paper's ridge is a 30 deg change, its valley 45 deg:
+                          # beyond this rating (it is not crossed yet, docs/results.md)
   rise_until: 0.4         # a swing to higher ground is there by this fraction of the swing
   drop_from: 0.5          # a swing to lower ground goes down only from this fraction on (it
                           # clears the crest it steps over)

@@ -247,7 +247,7 @@ def _check_crease(s: "ControllerState", src: FootholdSource) -> None:
     """A crease sharper than ``ground_model.max_crease_deg`` (the ridge of a 30 deg roof
     is a 60 deg change) is beyond what the gait can step over: the first feet that
     felt it stop the walk (fault ``crease``, HOLD) before the body follows them over it
-    (it did: falls on ridge-30/-30 without this check)."""
+    (it did: falls on ridge-30/-30 without this check, and 1 in 10 at a 50 deg limit)."""
     if "crease" in s.sup.latched:
         return
     a = src.crease()
