@@ -303,6 +303,10 @@ ground_model:
                           # roof tipped the robot over it (1 of 10 runs at 50 deg, none at
                           # 40). The paper's ridge is a 30 deg change, its valley 45 deg:
                           # beyond this rating (it is not crossed yet, docs/results.md)
+  crease_slow_deg: 15     # while a crease of this much or more is known ...
+  crease_speed: 0.7       # ... walk at this fraction of the commanded speed: a shorter
+                          # stride spans less height under the body (the legs' range is
+                          # the limit at a crest; docs/results.md "The ground model")
   rise_until: 0.4         # a swing to higher ground is there by this fraction of the swing
   drop_from: 0.5          # a swing to lower ground goes down only from this fraction on (it
                           # clears the crest it steps over)

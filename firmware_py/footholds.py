@@ -227,7 +227,8 @@ def walk(s: "ControllerState", vx: float, vy: float, wz: float, contacts: Option
     if not src.expects:
         feet, stance = gait_step(s, vx, vy, wz, 0.0 if hold else dt)
         return touchdown_place(s, feet, stance, contacts, dt)
-    feet, stance = gait.step(s.gp, s.gs, vx, vy, wz, 0.0 if hold else dt)
+    k = _crease_speed(s, src)
+    feet, stance = gait.step(s.gp, s.gs, k * vx, k * vy, k * wz, 0.0 if hold else dt)
     q = _query(s, feet, stance, dt)
     expect = src.heights(q)
     if expect is not None:
@@ -241,6 +242,14 @@ def walk(s: "ControllerState", vx: float, vy: float, wz: float, contacts: Option
                                     s.pivot, q.rotation))
     _check_crease(s, src)
     return out, support
+
+
+def _crease_speed(s: "ControllerState", src: FootholdSource) -> float:
+    """Fraction of the commanded twist to walk: ``ground_model.crease_speed`` while the
+    source knows a crease of ``crease_slow_deg`` or more (a shorter stride spans less
+    height under the body: the legs' range is the limit at a crest), else 1."""
+    gm = s.params.cfg.ground_model
+    return gm.crease_speed if src.crease() >= gm.crease_slow else 1.0
 
 
 def _check_crease(s: "ControllerState", src: FootholdSource) -> None:

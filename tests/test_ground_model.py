@@ -265,3 +265,15 @@ def test_a_crease_sharper_than_the_limit_stops_the_walk(cfg):
         m.add(_touchdowns(rng, 6, 0.53, 0.7, roof))
         footholds._check_crease(s, s.footholds)
         assert ("crease" in s.sup.latched) == tripped, math.degrees(s.footholds.crease())
+
+
+def test_the_walk_slows_down_while_a_crease_is_known(cfg):
+    from hexapod.firmware_py import controller, footholds
+    s = controller.init_controller(cfg)
+    rng = np.random.default_rng(7)
+    roof = _crease(15.0, -15.0)                       # the paper's ridge: a 30 deg change
+    s.footholds.model.add_plane(_touchdowns(rng, 6, 0.1, 0.3, roof))
+    s.footholds.model.add(_touchdowns(rng, 6, 0.3, 0.47, roof))
+    assert footholds._crease_speed(s, s.footholds) == 1.0
+    s.footholds.model.add(_touchdowns(rng, 8, 0.53, 0.7, roof))
+    assert footholds._crease_speed(s, s.footholds) == cfg.ground_model.crease_speed
