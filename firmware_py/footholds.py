@@ -9,7 +9,9 @@ what the robot knows about the ground:
    body z axis (or ``None``: the gait's plane). ``PLANE`` (the default) is the
    plane gait of the paper: every foot on one plane parallel to the body. The
    simulator's ground truth is one implementation (``tools/foothold_oracle.py``,
-   a diagnostic); the ground model will be the next. A source gets a
+   a diagnostic); the ground model (``ground_model.py``) is another, a source that
+   *expects*: its heights are where touch-down flies each swing, and it is shown the
+   feet after touch-down (``observe``). A source gets a
    ``FootholdQuery`` (the gait's feet, the stance mask, the gait, the body pose
    applied last tick, the posture pivot, dt) and keeps its own state.
 2. touch-down detection with foot contact sensors (``touchdown.py``, with
@@ -97,7 +99,7 @@ def gait_step(s: "ControllerState", vx: float, vy: float, wz: float,
     """
     feet, stance = gait.step(s.gp, s.gs, vx, vy, wz, dt)
     src = s.footholds
-    if src is PLANE:
+    if src is PLANE or src.expects:     # (an expecting source needs touch-down: ``walk``)
         return feet, stance
     dz = src.heights(_query(s, feet, stance, dt))
     if dz is not None:

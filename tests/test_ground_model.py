@@ -277,3 +277,18 @@ def test_the_walk_slows_down_while_a_crease_is_known(cfg):
     assert footholds._crease_speed(s, s.footholds) == 1.0
     s.footholds.model.add(_touchdowns(rng, 8, 0.53, 0.7, roof))
     assert footholds._crease_speed(s, s.footholds) == cfg.ground_model.crease_speed
+
+
+def test_an_expecting_source_never_adds_its_heights_to_the_feet(cfg):
+    """Sitting down (``footholds.gait_step`` without touch-down's placement) with the
+    ground model on: the gait's feet as they are -- the model's heights are where swings
+    fly, not offsets (added, they moved the feet of a robot that was sitting down)."""
+    from hexapod.firmware_py import controller, footholds, gait
+    s = controller.init_controller(cfg)
+    gp = s.gp
+    s.footholds.model.add_plane(np.c_[gp.neutral[:, :2], np.full(6, gp.neutral[0, 2])])
+    s.footholds.model.add(np.c_[[[-0.2, 0.32], [0.2, 0.33]], [gp.neutral[0, 2] + 0.02] * 2])
+    ref = gait.init_gait(gp)
+    want, _ = gait.step(gp, ref, 0.0, 0.1, 0.0, cfg.dt)
+    got, _ = footholds.gait_step(s, 0.0, 0.1, 0.0, cfg.dt)
+    assert np.array_equal(got, want) and s.source_dz is None
