@@ -54,7 +54,7 @@ and the model *is* the plane -- the robot as shipped (config check).
 
 Pure logic, numbers in and out; the classes update their own state in place.
 """
-from typing import List, NamedTuple, Optional
+from typing import List, Optional
 
 import numpy as np
 
@@ -286,12 +286,6 @@ class GroundModel:
         return 0
 
 
-class Odometry(NamedTuple):
-    """Where the model believes the body is."""
-    position: np.ndarray      # (3,) m, body origin in the model's world frame
-    anchored: int             # support feet it was computed from
-
-
 class GroundFootholds(FootholdSource):
     """The ground model as the controller's foothold source (see the module docstring).
 
@@ -412,6 +406,3 @@ class GroundFootholds(FootholdSource):
         self.pos[2] += c
         self.anchor[:, 2] += c
         return c
-
-    def odometry(self) -> Odometry:
-        return Odometry(self.pos.copy(), int(self.anchored.sum()))
