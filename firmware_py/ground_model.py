@@ -94,7 +94,7 @@ class GroundModel:
     """Facets of felt ground, in a world-fixed frame (see the module docstring)."""
 
     __slots__ = ("p", "pts", "facet_of", "facets", "added", "rejected", "_shape_cache",
-                 "_member_cache")
+                 "_member_cache", "_crease_cache")
 
     def __init__(self, p: GroundModelConfig):
         self.p = p
@@ -105,13 +105,14 @@ class GroundModel:
         self.rejected = 0                      # points overwritten by newer ones nearby
         self._shape_cache: Optional[np.ndarray] = None
         self._member_cache: Optional[np.ndarray] = None
+        self._crease_cache: Optional[float] = None
 
     def copy(self) -> "GroundModel":
         c = GroundModel(self.p)
         c.pts, c.facet_of = self.pts.copy(), self.facet_of.copy()
         c.facets = [f.copy() for f in self.facets]
         c.added, c.rejected = self.added, self.rejected
-        c._shape_cache = c._member_cache = None
+        c._shape_cache = c._member_cache = c._crease_cache = None
         return c
 
     @property
@@ -127,7 +128,9 @@ class GroundModel:
                 self._add_one(q)
         if near is not None and len(self.pts):
             d = np.hypot(self.pts[:, 0] - near[0], self.pts[:, 1] - near[1])
-            self._keep(d <= self.p.forget_distance)
+            keep = d <= self.p.forget_distance
+            if not keep.all():
+                self._keep(keep)
 
     def add_plane(self, points: np.ndarray) -> None:
         """Take points known to lie on one plane (the feet of the standing robot: the
@@ -211,7 +214,7 @@ class GroundModel:
             self._refit(k)
 
     def _refit(self, k: int) -> None:
-        self._shape_cache = self._member_cache = None
+        self._shape_cache = self._member_cache = self._crease_cache = None
         f = self.facets[k]
         f.coef = self._fit(self.pts[self.facet_of == k], f.prior)
 
@@ -251,6 +254,19 @@ class GroundModel:
         shape = np.where(dist[rows, k2] - dist[rows, k1] <= self.p.blend_band,
                          self._shapes()[k1, k2], 0)
         return np.where(shape > 0, np.minimum(z1, z2), np.where(shape < 0, np.maximum(z1, z2), z1))
+
+    def crease(self) -> float:
+        """rad, the sharpest change of surface direction between two facets (0 for one
+        facet): facets of three points or more, the angle between their normals (cached
+        until the model changes)."""
+        if self._crease_cache is None:
+            fs = [f for k, f in enumerate(self.facets) if (self.facet_of == k).sum() >= 3]
+            self._crease_cache = 0.0
+            if len(fs) >= 2:
+                n = np.array([[-f.coef[1], -f.coef[2], 1.0] for f in fs])
+                n /= np.linalg.norm(n, axis=1)[:, None]
+                self._crease_cache = float(np.arccos(np.clip(n @ n.T, -1.0, 1.0).min()))
+        return self._crease_cache
 
     def _members(self) -> np.ndarray:
         """(nf, points) bool: which points belong to which facet (cached with the shapes)."""
@@ -380,16 +396,9 @@ class GroundFootholds(FootholdSource):
         self.was_landed[:] = o.landed
 
     def crease(self) -> float:
-        """rad, the sharpest change of surface direction between two facets the model
-        holds (0 for one facet): facets of three points or more, the angle between their
-        normals."""
-        fs = [f for k, f in enumerate(self.model.facets) if (self.model.facet_of == k).sum() >= 3]
-        if len(fs) < 2:
-            return 0.0
-        n = np.array([[-f.coef[1], -f.coef[2], 1.0] for f in fs])
-        n /= np.linalg.norm(n, axis=1)[:, None]
-        c = np.clip(n @ n.T, -1.0, 1.0)
-        return float(np.arccos(c.min()))
+        """rad, the sharpest change of surface direction the model knows
+        (``GroundModel.crease``)."""
+        return self.model.crease()
 
     def _relocalize(self, pts: np.ndarray) -> float:
         """Vertical drift correction (m) from touch-downs on known ground: where a foot
