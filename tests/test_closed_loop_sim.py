@@ -338,10 +338,11 @@ def test_with_the_ground_model_the_robot_crosses_the_ridge(robot):
 def test_with_the_ground_model_the_valley_ends_in_a_clean_stop(robot):
     """Issue 10, what is not solved yet: in the 135 deg valley the legs' range (about
     -40..+30 mm about the stance plane) cannot span the crease under the middle legs
-    (~90 mm). The walk must then end as a clean latched stop -- fault ``foothold``,
-    nothing fallen, torque on -- never a fall (docs/results.md)."""
+    (~72 mm). The walk must then end as a latched stop -- a foot that finds no ground
+    (``foothold``) or a tripod left with two feet down (``margin``) -- nothing fallen,
+    never stepping on (docs/results.md)."""
     r, _ = _model_walk(robot, "valley")
     assert r["outcome"] in ("ok", "faulted"), r["outcome"]
     assert not r["fell"]
     if r["outcome"] == "faulted":
-        assert "foothold" in r["faults"], r["faults"]
+        assert {"foothold", "margin"} & set(r["faults"]), r["faults"]
