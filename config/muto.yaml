@@ -217,11 +217,11 @@ supervisor:
   tilt_crouch_deg: 30     # body vs support plane: hold and crouch above this (clears below)
   tilt_sit_deg: 40        # body vs support plane: sit down and latch above this
   # The support plane against gravity is the estimated roof pitch.
-  rated_pitch_deg: 35     # rated roof pitch: 8/12 (33.7 deg) + 1.3 deg for the pitch
-                          # estimate's error (IMU misalignment and bias: an 8/12 roof reads
-                          # 33-35 deg in the sim). PROVISIONAL until `hexapod experiment
-                          # envelope` measures it. Beyond it fault "slope": no walking
-                          # downhill, no stand-up; standing, uphill, along the contour go on
+  rated_pitch_deg: 32     # rated roof pitch: 7/12 (30.3 deg) + 1.7 deg for the pitch
+                          # estimate's error (IMU misalignment and bias). On 8/12 walking
+                          # diagonally up and turning fell in the sim, at a 35 deg rating too
+                          # (docs/results.md "Envelope after part A"). Beyond it fault
+                          # "slope": only straight uphill, no turning, no stand-up
   slope_sit_deg: 45       # support steeper than this is no roof to stand on (tipping over,
                           # falling): sit down (in place) and latch "tilt"
   # Slip (firmware_py/slip.py): the IMU's acceleration down the fall line against the

@@ -377,7 +377,7 @@ class SupervisorConfig:
     tilt_crouch: float = setting("tilt_crouch_deg", Num(gt=0, hi=60), 30.0, scale=DEG)
     tilt_sit: float = setting("tilt_sit_deg", Num(gt=0, hi=60), 40.0, scale=DEG)
     # the support plane against gravity: the estimated roof pitch (slope.py)
-    rated_pitch: float = setting("rated_pitch_deg", Num(gt=0, hi=60), 35.0, scale=DEG)
+    rated_pitch: float = setting("rated_pitch_deg", Num(gt=0, hi=60), 32.0, scale=DEG)
     slope_sit: float = setting("slope_sit_deg", Num(gt=0, hi=80), 45.0, scale=DEG)
     # slip detection (slip.py): velocity filter time constant, residual travel window, limit
     slip_tau: float = setting("slip_tau_s", Num(gt=0, hi=10), 0.2)

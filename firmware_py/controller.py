@@ -334,8 +334,9 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
     if dec.action != supervisor.NONE:
         vx = vy = wz = 0.0
     elif "slope" in dec.faults:
-        # beyond the rated pitch: no walking downhill (the rest of the walk stays)
-        vx, vy = slope.without_downhill(s.support, vx, vy)
+        # beyond the rated pitch: only straight uphill, no turning (slope.uphill_only)
+        vx, vy = slope.uphill_only(s.support, vx, vy)
+        wz = 0.0
 
     # Bus down (the last write failed): hold everything -- targets, gait phase,
     # ramps -- until it is back. The servos keep their last targets on their own;

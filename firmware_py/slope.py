@@ -18,8 +18,8 @@ a tipping robot. Two quantities are kept apart (issue 11):
   (``supervisor.slope_sit_deg``: fault ``tilt``).
 * ``Support.downhill`` -- the fall line in the support plane, as a unit (x, y)
   vector of the nominal body frame (the frame of the gait's twist): beyond the
-  rated pitch the downhill component of the commanded walk is removed
-  (``without_downhill``); ``Support.fall_line`` in the body frame is what slip
+  rated pitch only the uphill component of the commanded walk is kept and the yaw
+  rate dropped (``uphill_only``); ``Support.fall_line`` in the body frame is what slip
   detection projects on (``slip.py``).
 
 Off the feet (disarmed, calibrating, standing up) the body lies or stands
@@ -30,7 +30,7 @@ from typing import NamedTuple, Tuple
 
 import numpy as np
 
-MIN_SPEED = 1e-4           # m/s, a walk slower than this is no walk (without_downhill)
+MIN_SPEED = 1e-4           # m/s, a walk slower than this is no walk (uphill_only)
 E_Z = (0.0, 0.0, 1.0)
 Vec3 = Tuple[float, float, float]
 
@@ -114,13 +114,14 @@ def support(up: Vec3, n_nominal: Vec3, rx: float, ry: float) -> Support:
     return Support(tilt, pitch, (bx, by, bz), (-ux, -uy, -uz), (rx, ry))
 
 
-def without_downhill(sup: Support, vx: float, vy: float) -> Tuple[float, float]:
-    """The walk (vx, vy), nominal frame, with its downhill component removed (the uphill
-    and along-the-contour parts stay)."""
+def uphill_only(sup: Support, vx: float, vy: float) -> Tuple[float, float]:
+    """The walk (vx, vy), nominal frame, reduced to its uphill component: beyond the
+    rated pitch the robot may only walk toward the ridge. Walking downhill makes the
+    slope worse; walking along the contour and diagonally up, and turning (the caller
+    drops the yaw rate), tipped or slid the robot off an 8/12 roof in the envelope
+    (docs/results.md "Envelope after part A")."""
     dx, dy = sup.downhill
-    down = vx * dx + vy * dy
-    if down <= 0.0:
-        return vx, vy
-    vx, vy = vx - down * dx, vy - down * dy
-    # what is left of a walk straight down is rounding: no walk (the gait stops)
-    return (0.0, 0.0) if abs(vx) < MIN_SPEED and abs(vy) < MIN_SPEED else (vx, vy)
+    up = -(vx * dx + vy * dy)
+    if up < MIN_SPEED:
+        return 0.0, 0.0                 # nothing uphill in it: no walk (the gait stops)
+    return -up * dx, -up * dy

@@ -21,7 +21,7 @@ Faults (name: trigger -> action, latched?)
     tilt          body tilt against the support plane > tilt_sit, or the support
                   plane against gravity > slope_sit (slope.py) -> SIT,    latched
     tilt_high     body tilt against the support plane > tilt_crouch -> CROUCH, clears below
-    slope         estimated roof pitch > rated_pitch (slope.py) -> no downhill walking
+    slope         estimated roof pitch > rated_pitch (slope.py) -> only straight uphill
                   (the controller removes the twist's downhill part; standing,
                   uphill and along the contour go on; no stand-up), clears below
     slip          the body slides down the roof (slip.py: IMU against the gait's
@@ -71,7 +71,7 @@ FAULT_ACTION = {
     "contacts": HOLD,
     "footholds": HOLD,
     "crease": HOLD,
-    "slope": NONE,         # the controller removes the downhill walk (slope.py)
+    "slope": NONE,         # the controller keeps only the uphill walk, no turning (slope.py)
     "slip": HOLD,
 }
 

@@ -2,7 +2,7 @@
 
 Standing still, a CROUCH and a SIT on a steep roof keep every foot where it is
 (ground truth: ``sim.truth.foot_positions``) and never move the body toward the
-eave; a rated roof (8/12) is stood up on. Before issue 11 a 7/12 roof slid the
+eave; the steepest rated roof (7/12) is stood up on, 8/12 refused. Before issue 11 a 7/12 roof slid the
 standing robot 51 mm in 20 s (posture-loop joint dither) and a SIT on it slid
 the body 107 mm (docs/method.md, "Safe actions on a roof").
 """
@@ -73,8 +73,8 @@ def test_stands_20_s_on_a_7_12_roof_without_sliding_or_sitting(robot):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("action", ["crouch", "sit"])
-def test_a_forced_safe_action_on_an_8_12_roof_leaves_the_feet_where_they_were(robot, action):
-    res = _run(robot, "pitch-8/12", 4.5, action=action)
+def test_a_forced_safe_action_on_a_7_12_roof_leaves_the_feet_where_they_were(robot, action):
+    res = _run(robot, "pitch-7/12", 4.5, action=action)
     recs = res["recs"]
     assert recs[-1].action == ("crouch" if action == "crouch" else "none")
     assert recs[-1].state == ("ready" if action == "crouch" else "sitting")
@@ -85,12 +85,14 @@ def test_a_forced_safe_action_on_an_8_12_roof_leaves_the_feet_where_they_were(ro
 
 
 @pytest.mark.slow
-def test_stands_up_from_sitting_on_a_rated_8_12_roof(robot):
-    """Issue 11: the stand-up was refused on 7/12 and 8/12 (world tilt > tilt_crouch_deg);
-    the roof pitch is checked against the rating (8/12 = 33.7 deg) instead."""
-    sim = SimHal(robot, terrain="pitch-8/12", seed=0, realism=True, initial="sitting")
-    seen = []
-    st = loop.run(sim.hal, robot, lambda t: Command(), 1.0,
-                  on_tick=lambda r, s: seen.append(r.state))
-    assert st.t_ready is not None and "ready" in seen, (st.faults, seen[-1])
-    assert not sim.truth.fallen()
+def test_stands_up_on_the_steepest_rated_roof_and_not_beyond(robot):
+    """Issue 11: the stand-up was refused on 7/12 (world tilt > tilt_crouch_deg); the roof
+    pitch is checked against the rating instead (rated_pitch_deg 32: 7/12 = 30.3 deg
+    stands up, 8/12 = 33.7 deg is refused -- walking there fell in the envelope)."""
+    for roof, rated in (("pitch-7/12", True), ("pitch-8/12", False)):
+        sim = SimHal(robot, terrain=roof, seed=0, realism=True, initial="sitting")
+        seen: list = []
+        st = loop.run(sim.hal, robot, lambda t: Command(), 1.0,
+                      on_tick=lambda r, s, seen=seen: seen.append(r.state))
+        assert (st.t_ready is not None and "ready" in seen) == rated, (roof, st.faults, seen[-1])
+        assert not sim.truth.fallen(allow_body_contact=not rated)   # (refused: still sitting)

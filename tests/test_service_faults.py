@@ -56,8 +56,8 @@ def test_bug1_a_low_battery_not_yet_latched_when_calibration_ends_refuses_too(ro
 
 
 def test_bug1_tilted_beyond_the_rating_at_the_end_of_calibration_does_not_stand_up(robot):
-    """Issue 11: the check is the roof pitch against supervisor.rated_pitch_deg (35), no
-    longer the world tilt against tilt_crouch_deg (30): 38 deg is refused, 33 is not."""
+    """Issue 11: the check is the roof pitch against supervisor.rated_pitch_deg (32), no
+    longer the world tilt against tilt_crouch_deg (30): 38 deg is refused, 31 is not."""
     s = ctl.init_controller(robot)
     tilted = lambda t: _imu(t, 38.0)  # noqa: E731
     recs, t = _run(s, 1, 0.0, imu=tilted, cmd=Command(mode="arm"))
@@ -66,7 +66,7 @@ def test_bug1_tilted_beyond_the_rating_at_the_end_of_calibration_does_not_stand_
     assert recs[-1].state == "disarmed" and "stand_up" in recs[-1].faults
     assert "slope" in recs[-1].faults
     s = ctl.init_controller(robot)
-    rated = lambda t: _imu(t, 33.0)  # noqa: E731
+    rated = lambda t: _imu(t, 31.0)  # noqa: E731
     recs, t = _run(s, 1, 0.0, imu=rated, cmd=Command(mode="arm"))
     recs, t = _run(s, int(6.0 / robot.dt), t, imu=rated)
     assert recs[-1].state == "ready", (recs[-1].state, recs[-1].faults)

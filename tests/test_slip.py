@@ -88,12 +88,14 @@ def test_the_supervisor_latches_slip_as_a_hold():
     assert sv.supervise(P, s, obs).action == sv.NONE
 
 
-def test_without_downhill_keeps_the_uphill_and_contour_parts():
+def test_beyond_the_rating_only_the_uphill_walk_is_kept():
     sup = SUPPORT
     assert np.allclose(sup.downhill, (0.0, -1.0))
-    assert slope.without_downhill(sup, 0.0, 0.1) == (0.0, 0.1)        # uphill
-    assert slope.without_downhill(sup, 0.05, -0.1) == (0.05, 0.0)     # across and down
-    assert slope.without_downhill(sup, 0.0, -0.1) == (0.0, 0.0)       # straight down
+    assert np.allclose(slope.uphill_only(sup, 0.0, 0.1), (0.0, 0.1))      # uphill
+    assert np.allclose(slope.uphill_only(sup, 0.05, 0.1), (0.0, 0.1))     # diagonally up
+    assert slope.uphill_only(sup, 0.05, -0.1) == (0.0, 0.0)               # across and down
+    assert slope.uphill_only(sup, 0.1, 0.0) == (0.0, 0.0)                 # along the contour
+    assert slope.uphill_only(sup, 0.0, -0.1) == (0.0, 0.0)                # straight down
 
 
 def test_support_plane_of_a_compensated_body_is_the_roof():

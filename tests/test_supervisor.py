@@ -70,10 +70,10 @@ def test_tilt_crouch_is_transient_and_ignored_without_attitude():
 
 
 def test_tipping_is_judged_against_the_support_not_gravity():
-    """Issue 11: a body tilted 33 deg against gravity by a 33 deg roof under its feet
-    is no tipping robot (before: CROUCH, and the crouch slid it down the roof); the
-    same tilt against its own feet is."""
-    roof = math.radians(33.0)
+    """Issue 11: a body tilted 31 deg against gravity by a 31 deg roof under its feet
+    is no tipping robot (before: CROUCH above 30 deg, and the crouch slid it down the
+    roof); the same tilt against its own feet is."""
+    roof = math.radians(31.0)
     on_roof = OK._replace(pitch=roof, slope=roof, support_tilt=0.0)
     s, d = feed(on_roof, 50)
     assert d.action == sv.NONE and d.faults == ()
@@ -92,7 +92,7 @@ def test_slope_beyond_the_rating_is_its_own_transient_fault():
     s, d = feed(OK._replace(slope=rated - math.radians(0.5)), 3)
     assert d.faults == ()
     s, d = feed(OK._replace(slope=rated + math.radians(0.5)), 3, s)
-    # not a stop: the controller removes only the downhill walk (slope.without_downhill)
+    # not a stop: the controller keeps only the uphill walk (slope.uphill_only)
     assert d.faults == ("slope",) and d.action == sv.NONE and d.latched == ()
     s, d = feed(OK._replace(slope=rated - math.radians(0.5)), 1, s)
     assert d.faults == ()
