@@ -266,8 +266,9 @@ touchdown:
   level_to_probe: false   # true: ... including a foot still probing (it leans toward an unfelt
                           # foothold; ridges crossed in the sim: 12 vs 9 of 20 on the old model,
                           # 3 vs 15 of 20 on the new defaults: docs/results.md)
-  range_margin_mm: 5      # with the ground model the levelling sets the body height so the offsets left (a
-                          # crease under the body) stay this far inside -reach..max_rise
+  range_margin_mm: 5      # with the ground model the levelling sets the body height so
+                          # the offsets left (a crease under the body) stay this far
+                          # inside -reach..max_rise
   on_missing: stop        # stop | continue: walk on with a foot that found no ground
   fault_ticks: 5          # contact reads failing this many ticks in a row: fault "contacts"
 
