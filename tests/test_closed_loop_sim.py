@@ -233,82 +233,59 @@ def test_shift_overflow_keeps_more_margin_than_clip_on_a_6_12_roof(robot):
     assert low["shift"] > low["clip"] + 0.005
 
 
+def _eave_stop(cfg):
+    """Walk backward down a 2/12 roof toward the eave (a 1 m drop) with foot contact
+    sensing and check the stop: fault ``foothold`` and no tilt fault, nothing fallen,
+    torque on, the body above the roof with most feet on it, the gait frozen, and the
+    probing foot never commanded where its leg cannot go."""
+    from hexapod.firmware_py import kinematics
+    from hexapod.sim_hal import make_terrain
+    sim = SimHal(cfg, terrain=make_terrain("pitch-2/12"), seed=0, realism=True,
+                 initial="standing")
+    recs, steps = [], []
+    hc = loop.HalController(sim.hal, cfg, lambda t: Command(vy=-0.1))
+    prev = [None]
+
+    def tick(now, dt):
+        recs.append(hc.tick(now, dt))
+        feet = kinematics.legs_fk(cfg, hc.last_targets)
+        if prev[0] is not None and recs[-1].state == "walking":
+            steps.append(np.abs(feet - prev[0]).max())
+        prev[0] = feet
+        return not sim.truth.fallen()
+    loop.RateLoop(sim.hal.clock, cfg.dt).run(tick, max_ticks=int(14.0 / cfg.dt))
+    faults = set().union(*(r.faults for r in recs))
+    assert "foothold" in faults and not {"tilt", "tilt_high"} & faults, faults
+    assert not sim.truth.fallen() and recs[-1].torque
+    feet = sim.truth.foot_positions()
+    assert sim.truth.body_position()[1] > 0.0                # the body is above the roof
+    assert (feet[:, 1] > 0.0).sum() >= 4                     # most feet still on it
+    assert np.abs(sim.truth.body_angles()[:2]).max() < cfg.supervisor.tilt_crouch  # rad
+    assert len({r.phase for r in recs[-100:]}) == 1      # frozen, not stepping on
+    # the probing foot never went where its leg cannot (review: IK-clamped targets
+    # jumped 5-15 mm per tick there); a plain walk moves a foot <= ~3 mm per tick
+    assert max(steps) < 0.005, max(steps)
+
+
 def test_with_foot_contact_sensing_the_robot_stops_at_the_eave(robot):
-    """Walking backward down a 2/12 roof toward the eave (a 1 m drop): with touch-down
-    detection (touchdown.enabled, the simulated foot switches) the first foot that
-    finds no roof stops the walk -- fault foothold, gait frozen, the body leaning away
-    from the edge -- and the robot stays on the roof, torque on. (Without contact
-    sensing it tips over, faults on tilt and sits down hanging over the edge.)
+    """With touch-down detection (touchdown.enabled, the simulated foot switches) the
+    first foot that finds no roof stops the walk -- fault foothold, gait frozen, the body
+    leaning away from the edge -- and the robot stays on the roof, torque on. (Without
+    contact sensing it tips over, faults on tilt and sits down hanging over the edge.)
 
     On the simulator before issue #15 (the ``legacy`` preset). With the new defaults
     (servo lost motion, softer contact, longer bus latency) the stop is still
     ``foothold`` but seed 0 also trips ``tilt_high`` and ``ik`` on the way: the eave
     result is model-dependent (docs/results.md)."""
-    from hexapod.sim_hal import apply_preset, make_terrain
-    cfg = apply_preset(robot, "legacy").with_touchdown(enabled=True)
-    terrain = make_terrain("pitch-2/12")
-    from hexapod.firmware_py import kinematics
-    sim = SimHal(cfg, terrain=terrain, seed=0, realism=True, initial="standing")
-    recs, steps = [], []
-    hc = loop.HalController(sim.hal, cfg, lambda t: Command(vy=-0.1))
-    prev = [None]
-
-    def tick(now, dt):
-        recs.append(hc.tick(now, dt))
-        feet = kinematics.legs_fk(cfg, hc.last_targets)
-        if prev[0] is not None and recs[-1].state == "walking":
-            steps.append(np.abs(feet - prev[0]).max())
-        prev[0] = feet
-        return not sim.truth.fallen()
-    loop.RateLoop(sim.hal.clock, cfg.dt).run(tick, max_ticks=int(14.0 / cfg.dt))
-    faults = set().union(*(r.faults for r in recs))
-    assert "foothold" in faults and not {"tilt", "tilt_high"} & faults, faults
-    assert not sim.truth.fallen() and recs[-1].torque
-    feet = sim.truth.foot_positions()
-    assert sim.truth.body_position()[1] > 0.0                # the body is above the roof
-    assert (feet[:, 1] > 0.0).sum() >= 4                     # most feet still on it
-    assert np.abs(sim.truth.body_angles()[:2]).max() < cfg.supervisor.tilt_crouch  # rad
-    assert len({r.phase for r in recs[-100:]}) == 1      # frozen, not stepping on
-    # the probing foot never went where its leg cannot (review: IK-clamped targets
-    # jumped 5-15 mm per tick there); a plain walk moves a foot <= ~3 mm per tick
-    assert max(steps) < 0.005, max(steps)
-
+    from hexapod.sim_hal import apply_preset
+    _eave_stop(apply_preset(robot, "legacy").with_touchdown(enabled=True))
 
 
 def test_with_the_ground_model_the_robot_stops_at_the_eave(robot):
     """The eave stop with the ground model on (issue 10), on the simulator's defaults:
-    walking backward down a 2/12 roof toward the eave, the model predicts the roof
-    plane going on; the first foot that finds nothing there is a surprise, searched
-    for and ``missing``: the walk stops (fault ``foothold``), all other feet on the
-    roof, torque on."""
-    from hexapod.sim_hal import make_terrain
-    cfg = robot.with_touchdown(enabled=True).with_ground_model(enabled=True)
-    terrain = make_terrain("pitch-2/12")
-    from hexapod.firmware_py import kinematics
-    sim = SimHal(cfg, terrain=terrain, seed=0, realism=True, initial="standing")
-    recs, steps = [], []
-    hc = loop.HalController(sim.hal, cfg, lambda t: Command(vy=-0.1))
-    prev = [None]
-
-    def tick(now, dt):
-        recs.append(hc.tick(now, dt))
-        feet = kinematics.legs_fk(cfg, hc.last_targets)
-        if prev[0] is not None and recs[-1].state == "walking":
-            steps.append(np.abs(feet - prev[0]).max())
-        prev[0] = feet
-        return not sim.truth.fallen()
-    loop.RateLoop(sim.hal.clock, cfg.dt).run(tick, max_ticks=int(14.0 / cfg.dt))
-    faults = set().union(*(r.faults for r in recs))
-    assert "foothold" in faults and not {"tilt", "tilt_high"} & faults, faults
-    assert not sim.truth.fallen() and recs[-1].torque
-    feet = sim.truth.foot_positions()
-    assert sim.truth.body_position()[1] > 0.0                # the body is above the roof
-    assert (feet[:, 1] > 0.0).sum() >= 4                     # most feet still on it
-    assert np.abs(sim.truth.body_angles()[:2]).max() < cfg.supervisor.tilt_crouch  # rad
-    assert len({r.phase for r in recs[-100:]}) == 1      # frozen, not stepping on
-    # the probing foot never went where its leg cannot (review: IK-clamped targets
-    # jumped 5-15 mm per tick there); a plain walk moves a foot <= ~3 mm per tick
-    assert max(steps) < 0.005, max(steps)
+    the model predicts the roof plane going on; the first foot that finds nothing there
+    is a surprise, searched for and ``missing``: the same stop."""
+    _eave_stop(robot.with_touchdown(enabled=True).with_ground_model(enabled=True))
 
 
 def _model_walk(robot, terrain, seed=0):
