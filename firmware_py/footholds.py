@@ -207,16 +207,18 @@ def touchdown_place(s: "ControllerState", feet: np.ndarray, stance: np.ndarray,
     return out, support
 
 
-def _query(s: "ControllerState", feet: np.ndarray, stance: np.ndarray,
-           dt: float) -> FootholdQuery:
+def _query(s: "ControllerState", feet: np.ndarray, stance: np.ndarray, dt: float,
+           rotation: Optional[np.ndarray] = None) -> FootholdQuery:
+    """The query of this tick; ``rotation``: the estimate stage's (computed anew if not
+    given)."""
     gs = s.gs
     return FootholdQuery(feet, stance, s.gp, s.pose, s.pivot, dt,
                          gait.touchdown_points(s.gp, gs.vx, gs.vy, gs.wz),
-                         attitude.rotation(s.att))
+                         attitude.rotation(s.att) if rotation is None else rotation)
 
 
 def walk(s: "ControllerState", vx: float, vy: float, wz: float, contacts: Optional[np.ndarray],
-         dt: float) -> Tuple[np.ndarray, np.ndarray]:
+         dt: float, rotation: Optional[np.ndarray] = None) -> Tuple[np.ndarray, np.ndarray]:
     """Walking / standing footholds: the gait (paused while a foot searches), the foothold
     source's heights, then touch-down. A source that ``expects`` (the ground model)
     with touch-down on: its heights are where each swing flies to, and the source is
@@ -231,7 +233,7 @@ def walk(s: "ControllerState", vx: float, vy: float, wz: float, contacts: Option
         return touchdown_place(s, feet, stance, contacts, dt)
     k = _crease_speed(s, src)
     feet, stance = gait.step(s.gp, s.gs, k * vx, k * vy, k * wz, 0.0 if hold else dt)
-    q = _query(s, feet, stance, dt)
+    q = _query(s, feet, stance, dt, rotation)
     expect = src.heights(q)
     if expect is not None:
         expect = np.asarray(expect, float)

@@ -443,7 +443,7 @@ def _on_feet(s: "ControllerState", ti: TickInput) -> Motion:
                 transition(s, "walk")
             else:
                 vx = vy = wz = 0.0
-        feet, stance = footholds.walk(s, vx, vy, wz, ti.sample.contacts, dt)
+        feet, stance = footholds.walk(s, vx, vy, wz, ti.sample.contacts, dt, ti.rotation)
         if s.mode == WALKING and not s.gs.active:
             transition(s, "stopped")
         box = want or s.gs.active
