@@ -320,6 +320,9 @@ sim:
   contact_timeconst_s: 0.01       # rubber foot cap: 4 physics steps, not MuJoCo's 2-step floor
   contact_dampratio: 1.0          # the pad + leg do not bounce
   contact_solimp: [0.9, 0.95, 0.001]
+  contact_noslip_iterations: 10   # MuJoCo's noslip post-solver: a foot below the friction
+                                  # limit sticks (0: MuJoCo's soft friction, a loaded foot
+                                  # creeps ~0.3 mm/s on 7/12; docs/simulation.md)
   servo_saturation_error_deg: 5.0 # P gain: stall torque at 5 deg error
   servo_deadband_deg: 0.1         # +- (1-2 us of a ~11 us/deg servo pulse)
   servo_backlash_deg: 1.0         # total gear play (a 1 deg reversal does not move the horn)

@@ -338,6 +338,8 @@ class SimConfig:
     contact_solimp: Tuple[float, ...] = setting(
         "contact_solimp", Seq(Num(gt=0, lt=1), length=3), [0.9, 0.95, 0.001],
         build=lambda v: tuple(float(x) for x in v))
+    # MuJoCo's noslip post-solver: static friction holds (0 = off: a loaded foot creeps)
+    contact_noslip_iterations: int = setting("contact_noslip_iterations", Int(lo=0, hi=1000), 10)
     # servo
     servo_saturation_error: float = setting("servo_saturation_error_deg", Num(gt=0, hi=90),
                                             5.0, scale=DEG)       # P gain: stall at this error

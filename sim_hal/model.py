@@ -260,7 +260,7 @@ def build_xml(cfg, terrain: Terrain, params: SimParams) -> str:
     return """<mujoco model="%(name)s">
 <compiler angle="degree" autolimits="true"/>
 <option timestep="%(dt).10g" integrator="%(integ)s" solver="%(solver)s" cone="%(cone)s" impratio="%(imp).10g"
-        iterations="%(it)d" ls_iterations="%(ls)d" tolerance="%(tol).10g" ls_tolerance="%(lstol).10g" magnetic="%(mag)s"/>
+        noslip_iterations="%(noslip)d" iterations="%(it)d" ls_iterations="%(ls)d" tolerance="%(tol).10g" ls_tolerance="%(lstol).10g" magnetic="%(mag)s"/>
 <visual><global offwidth="1280" offheight="720"/><quality shadowsize="2048"/>
 <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/></visual>
 <asset>
@@ -284,7 +284,8 @@ def build_xml(cfg, terrain: Terrain, params: SimParams) -> str:
 </sensor>
 </mujoco>
 """ % dict(name=cfg.name, dt=params.timestep, solver=solver_name(cfg, params), integ=params.integrator, cone=params.cone,
-           imp=params.impratio, it=params.solver_iterations, tol=params.tolerance, lstol=params.ls_tolerance, ls=params.ls_iterations,
+           imp=params.impratio, noslip=cfg.sim.contact_noslip_iterations,
+           it=params.solver_iterations, tol=params.tolerance, lstol=params.ls_tolerance, ls=params.ls_iterations,
            mag=_f(params.magnetic_field_ut), defaults=defaults, terrain=terrain_xml(terrain),
            body=body, act=act, sens=sens)
 

@@ -60,15 +60,16 @@ def _run(cfg, terrain, seconds, action=None, at=1.5, initial="standing"):
 @pytest.mark.slow
 def test_stands_20_s_on_a_7_12_roof_without_sliding_or_sitting(robot):
     """From 1.5 s after ready: the posture compensation's tilt-in (~11 deg in ~0.9 s)
-    itself lets the feet slip ~13 mm on 7/12 (docs/method.md); then the stance is quiet."""
+    itself lets the feet slip ~13 mm on 7/12 (docs/method.md); then the stance is quiet:
+    constant servo targets, and (with the simulator's noslip contact) no creep."""
     res = _run(robot, "pitch-7/12", 21.5, at=1.5)
     states = {r.state for r in res["all"]}
     assert states == {"ready"}, states
     faults = set().union(*(r.faults for r in res["all"]))
     assert not faults, faults                     # before: tilt_high (30.3 deg > 30)
     assert not res["fallen"]
-    assert res["downhill"] < 0.010, res["downhill"]          # before: 51 mm
-    assert res["feet_moved"].max() < 0.010, res["feet_moved"]
+    assert res["downhill"] < 0.003, res["downhill"]          # before: 51 mm
+    assert res["feet_moved"].max() < 0.003, res["feet_moved"]
 
 
 @pytest.mark.slow
@@ -96,3 +97,4 @@ def test_stands_up_on_the_steepest_rated_roof_and_not_beyond(robot):
                       on_tick=lambda r, s, seen=seen: seen.append(r.state))
         assert (st.t_ready is not None and "ready" in seen) == rated, (roof, st.faults, seen[-1])
         assert not sim.truth.fallen(allow_body_contact=not rated)   # (refused: still sitting)
+

@@ -147,7 +147,8 @@ def test_torque_off_collapses_and_fallen_detects_tipping(robot):
     sim.hal.clock.sleep_until(1.0)
     assert sim.truth.body_position()[2] < z0 - 0.03     # legs fold to the mechanical stops
     stop = robot.joint_limits[1, 0] - math.radians(sim.params.mechanical_margin_deg)
-    assert sim.truth.joint_positions()[:, 1] == pytest.approx(np.full(6, stop), abs=0.01)
+    # (within ~1 deg: with static friction the feet do not slide out as the body drops)
+    assert sim.truth.joint_positions()[:, 1] == pytest.approx(np.full(6, stop), abs=0.02)
     tipped = SimHal(robot, terrain="pitch-2/12", seed=0)
     tipped.data.qpos[3:7] = [0.0, 1.0, 0.0, 0.0]      # upside down
     mujoco.mj_forward(tipped.model, tipped.data)

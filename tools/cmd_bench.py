@@ -43,8 +43,9 @@ def _register_sim(bsub: "argparse._SubParsersAction") -> None:
                    help="scene for the standing case (default pitch-6/12)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--sim-preset", default="default",
-                   help="simulator preset: default, fast (no servo lost motion), legacy "
-                        "(the model before issue #15); sim_hal/presets.py")
+                   help="simulator preset: default, fast (no servo lost motion), soft "
+                        "(MuJoCo's soft friction: feet creep), legacy (the model before "
+                        "issue #15); sim_hal/presets.py")
     s.add_argument("--json", action="store_true", help="JSON output")
     s.set_defaults(func=run_sim)
 

@@ -62,8 +62,9 @@ def _common(p: argparse.ArgumentParser, trials: int) -> None:
                         "as hexapod sim without --feet), fsr or switch (sim_hal/"
                         "foot_sensors.py, as hexapod sim --feet)")
     p.add_argument("--sim-preset", default="default",
-                   help="simulator preset: default, fast (no servo lost motion), legacy (the "
-                        "model before issue #15); sim_hal/presets.py")
+                   help="simulator preset: default, fast (no servo lost motion), soft "
+                        "(MuJoCo's soft friction: feet creep), legacy (the model before "
+                        "issue #15); sim_hal/presets.py")
 
 
 def _footholds(p: argparse.ArgumentParser) -> None:
