@@ -257,10 +257,15 @@ class GroundModel:
 
     def crease(self) -> float:
         """rad, the sharpest change of surface direction between two facets (0 for one
-        facet): facets of three points or more, the angle between their normals (cached
-        until the model changes)."""
+        facet): the angle between the normals of facets whose points fix their plane
+        (spread ``_ESTABLISHED`` every way in plan; cached until the model changes). A
+        younger facet's slope is not known well enough to stop a walk on: three touch-downs
+        within 2 cm put a 30 deg ridge's far face at -27 deg (41 deg of crease: a false
+        stop, seed 0 on the simulator's noslip contact). On the 60 deg ridge the walk still
+        stops before the body crosses (docs/results.md "The ground model")."""
         if self._crease_cache is None:
-            fs = [f for k, f in enumerate(self.facets) if (self.facet_of == k).sum() >= 3]
+            fs = [f for k, f in enumerate(self.facets)
+                  if _spread(self.pts[self.facet_of == k]) >= _ESTABLISHED]
             self._crease_cache = 0.0
             if len(fs) >= 2:
                 n = np.array([[-f.coef[1], -f.coef[2], 1.0] for f in fs])
