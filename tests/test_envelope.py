@@ -146,6 +146,24 @@ def test_grid_json_tables_and_picture_with_a_fake_runner(tmp_path):
         ev.envelope(cfg, gaits=["gallop"], runner=_fake_run)
 
 
+def test_a_run_that_slides_down_the_roof_is_no_success():
+    """Issue 11: a walk or turn that makes its distance but ends more than SLIDE_LIMIT
+    further down the roof than asked is ``slid`` (a full turn on 6/12 slid 0.5 m and
+    counted as a success); the worse outcomes still win."""
+    assert ev.outcome(False, False, False, True, None) == "ok"           # level roof
+    assert ev.outcome(False, False, False, True, ev.SLIDE_LIMIT) == "ok"
+    assert ev.outcome(False, False, False, True, ev.SLIDE_LIMIT + 0.1) == "slid"
+    assert ev.outcome(False, False, False, True, -500.0) == "ok"         # went uphill
+    assert ev.outcome(False, False, False, False, 500.0) == "short"
+    assert ev.outcome(False, False, True, True, 500.0) == "fault"
+    assert ev.outcome(False, True, True, True, 500.0) == "faulted"
+    assert ev.outcome(True, True, True, True, 500.0) == "fell"
+    cell = ev.aggregate([{"success": False, "outcome": "slid", "faults": [], "fell": False},
+                         {"success": True, "outcome": "ok", "faults": [], "fell": False}])
+    assert cell["successes"] == 1 and cell["outcomes"]["slid"] == 1
+    assert envelope_plot.cause(dict(cell, direction="turn")) == "slid 1"
+
+
 def test_bad_arguments_are_one_clear_message(capsys):
     assert cli.main(["experiment", "envelope", "--directions", "up,sideways"]) == 2
     assert "unknown direction(s) sideways" in capsys.readouterr().err

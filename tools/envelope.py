@@ -36,7 +36,12 @@ ends; ``start_pose`` checks this), a turn and a stand happen at the centre facin
 Per run (all from simulator ground truth, never from the controller's estimate):
 
 * ``success``: reached the distance / finished the turn / stood the time, without a
-  fall and with no fault at all (any supervisor fault is a failure of the cell);
+  fall, with no fault at all (any supervisor fault is a failure of the cell) and
+  without sliding: a run whose body ended more than ``SLIDE_LIMIT`` (50 mm) further
+  down the roof than the walk asked for (``creep_downhill_mm``: across, diagonal,
+  turn, stand) is ``slid``, not ``ok`` -- on a 3 m roof a robot that loses 50 mm per
+  metre or per turn reaches the eave within tens of metres of inspection path (before
+  this check a full turn on 6/12 counted as a success after sliding 0.5 m);
 * ``distance_made_good_m``: body displacement from the start of walking along the
   direction in the roof plane; ``turned_deg`` (turn);
 * ``slip_mm``: per foot, the motion of the foot's contact point while the foot is in
@@ -102,6 +107,7 @@ AFTER_STOP = 8.0         # s observed after a latched fault / sit / disarm befor
 MIN_WALK_FOR_RATE = 0.1  # m: slip per metre only for runs that made this much good
 CREEP_SETTLE = 5.0       # s after ready: ``creep_downhill_settled_mm`` starts here
 TOUCHDOWN_TICKS = 3      # slip in the first ticks of a stance phase: ``slip_touchdown_mm``
+SLIDE_LIMIT = 50.0       # mm: more unasked downhill travel in a run than this: ``slid``
 Progress = Optional[Callable[[str], None]]
 
 
@@ -409,16 +415,35 @@ def run_case(cfg, case: Case, seed: int, distance: float = 1.0, speed: float = 0
     stopped = run.stop_t is not None or run.hc.state.mode in (ctl.SITTING, ctl.DISARMED)
     out.update(fell=fell, faults=run.faults, final_state=run.hc.state.mode,
                states_ticks=run.states, wall_s=round(wall, 2))
-    out["outcome"] = ("fell" if fell else "faulted" if stopped else
-                      "fault" if run.faults else "ok" if out["reached"] else "short")
+    out["outcome"] = outcome(fell, stopped, bool(run.faults), out["reached"],
+                             out.get("creep_downhill_mm"))
     out["success"] = out["outcome"] == "ok"
     sim.close()
     return out
 
 
+def outcome(fell: bool, stopped: bool, faulted: bool, reached: bool,
+            creep_downhill_mm: Optional[float]) -> str:
+    """The run's outcome (``OUTCOMES``, module doc), the worst that applies: ``fell``,
+    ``faulted`` (stopped by a latched fault, sat down, disarmed), ``fault`` (a transient
+    fault), ``short`` (the distance / turn / time not made), ``slid`` (made it, but more
+    than ``SLIDE_LIMIT`` down the roof), else ``ok``."""
+    if fell:
+        return "fell"
+    if stopped:
+        return "faulted"
+    if faulted:
+        return "fault"
+    if not reached:
+        return "short"
+    if creep_downhill_mm is not None and creep_downhill_mm > SLIDE_LIMIT:
+        return "slid"
+    return "ok"
+
+
 # ------------------------------------------------------------------ the grid
 
-OUTCOMES = ("ok", "short", "fault", "faulted", "fell")
+OUTCOMES = ("ok", "slid", "short", "fault", "faulted", "fell")
 
 
 def _vals(runs: List[Dict[str, Any]], key: str) -> List[float]:

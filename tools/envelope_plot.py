@@ -32,7 +32,8 @@ def _group_key(item: Any) -> Tuple[int, str]:
 def cause(cell: Dict[str, Any]) -> str:
     """Short reason of the failures of a cell: falls, else refusals to stand up (a fault
     when calibration ended: the roof's tilt above ``tilt_crouch_deg``), else the most
-    frequent fault, else 'short' (did not make the distance in time)."""
+    frequent fault, else 'slid' (more than envelope.SLIDE_LIMIT down the roof), else
+    'short' (did not make the distance in time)."""
     if cell["successes"] == cell["trials"]:
         return ""
     if cell["falls"]:
@@ -42,6 +43,8 @@ def cause(cell: Dict[str, Any]) -> str:
     if cell["faults"]:
         name = max(sorted(cell["faults"]), key=lambda f: cell["faults"][f])
         return ABBREV.get(name, name)
+    if cell.get("outcomes", {}).get("slid"):
+        return "slid %d" % cell["outcomes"]["slid"]
     return "short"
 
 
