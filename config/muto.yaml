@@ -222,6 +222,14 @@ supervisor:
                           # diagonally up and turning fell in the sim, at a 35 deg rating too
                           # (docs/results.md "Envelope after part A"). Beyond it fault
                           # "slope": only straight uphill, no turning, no stand-up
+  rated_pitch_ticks: 50   # the ratings see the roof pitch through a filter of this many
+                          # ticks on the feet (walking rocks the body +-2 deg per step)
+  rated_turn_pitch_deg: 4 # turning slides the robot down a steeper roof (tripod, a full
+                          # turn in place: 54 mm on 1/12 = 4.8 deg, 0.48 m on 6/12;
+                          # docs/results.md "Envelope"): fault "slope_turn", no yaw rate
+  rated_across_pitch_deg: 8   # walking along the contour slides it down a steeper roof
+                          # (51 mm per metre on 2/12 = 9.5 deg, 0.25 m on 6/12): fault
+                          # "slope_across", only the walk up or down the fall line is kept
   slope_sit_deg: 45       # support steeper than this is no roof to stand on (tipping over,
                           # falling): sit down (in place) and latch "tilt"
   # Slip (firmware_py/slip.py): the IMU's acceleration down the fall line against the

@@ -380,6 +380,11 @@ class SupervisorConfig:
     tilt_sit: float = setting("tilt_sit_deg", Num(gt=0, hi=60), 40.0, scale=DEG)
     # the support plane against gravity: the estimated roof pitch (slope.py)
     rated_pitch: float = setting("rated_pitch_deg", Num(gt=0, hi=60), 32.0, scale=DEG)
+    rated_pitch_ticks: int = setting("rated_pitch_ticks", Int(lo=1, hi=1000), 50)  # filter
+    rated_turn_pitch: float = setting("rated_turn_pitch_deg", Num(gt=0, hi=60), 4.0,
+                                      scale=DEG)       # beyond: no turning ("slope_turn")
+    rated_across_pitch: float = setting("rated_across_pitch_deg", Num(gt=0, hi=60), 8.0,
+                                        scale=DEG)     # beyond: no walk across ("slope_across")
     slope_sit: float = setting("slope_sit_deg", Num(gt=0, hi=80), 45.0, scale=DEG)
     # slip detection (slip.py): velocity filter time constant, residual travel window, limit
     slip_tau: float = setting("slip_tau_s", Num(gt=0, hi=10), 0.2)
@@ -711,10 +716,16 @@ def _check_supervisor(d: Dict[str, Any], errors: List[str]) -> None:
     if not sv["tilt_crouch_deg"] < sv["tilt_sit_deg"]:
         errors.append("supervisor.tilt_crouch_deg: %g deg must be below supervisor.tilt_sit_deg "
                       "(%g deg)" % (sv["tilt_crouch_deg"], sv["tilt_sit_deg"]))
+    for key in ("rated_turn_pitch_deg", "rated_across_pitch_deg"):
+        if sv[key] > sv["rated_pitch_deg"]:
+            errors.append("supervisor.%s: %g deg is above supervisor.rated_pitch_deg (%g deg), "
+                          "beyond which only the straight uphill walk is allowed anyway"
+                          % (key, sv[key], sv["rated_pitch_deg"]))
     rate = d["loop"]["rate_hz"]
     # a fault must act within a bounded time, whatever the loop rate
     for key, limit in (("imu_fault_ticks", 0.5), ("bus_fault_ticks", 0.5),
                        ("margin_ticks", 0.5), ("ik_fault_ticks", 0.5),
+                       ("rated_pitch_ticks", 2.0),
                        ("battery_ticks", 10.0), ("battery_unknown_ticks", 60.0)):
         n = sv[key]
         if n / rate > limit:

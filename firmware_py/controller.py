@@ -255,8 +255,9 @@ def _support(s: ControllerState, up) -> slope.Support:
 
 
 def _supervise(s: ControllerState, est: Estimate, sample: Sample,
-               expired: bool) -> supervisor.Decision:
-    """Supervise stage (margin and IK flags are from the previous tick)."""
+               expired: bool, vx: float, vy: float, wz: float) -> supervisor.Decision:
+    """Supervise stage (margin and IK flags are from the previous tick); (vx, vy, wz) the
+    command, for the turning and traversing ratings."""
     mode = s.mode
     rows = est.rotation.tolist()
     sup = s.support = _support(s, rows[2])
@@ -273,11 +274,15 @@ def _supervise(s: ControllerState, est: Estimate, sample: Sample,
         slip.reset(s.slip)
     # positional, in the field order of Observation (cheaper than keywords, every tick):
     # imu_ok, bus_ok, attitude_valid, pitch, roll, support_tilt, slope, sliding, slip,
-    # on_feet, margin, ik_ok, voltage, command_expired, failed_leg
+    # on_feet, margin, ik_ok, voltage, command_expired, failed_leg, turning, across
+    across = False
+    if vx != 0.0 or vy != 0.0:
+        fx, fy = slope.fall_line_only(sup, vx, vy)
+        across = math.hypot(vx - fx, vy - fy) >= slope.MIN_SPEED
     obs = supervisor.Observation(
         est.imu_ok, sample.bus_ok, est.valid, est.pitch, est.roll, sup.tilt, sup.pitch, slid,
         s.slip.dist, on_feet, s.margin, s.ik_ok, sample.voltage,
-        expired and mode == WALKING, -1)
+        expired and mode == WALKING, -1, wz != 0.0, across)
     dec = supervisor.supervise(s.params.cfg.supervisor, s.sup, obs)
     s.decision = dec
     modes.apply_decision(s, dec)
@@ -330,13 +335,19 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
     if sample.joints is not None and s.mode in ON_FEET:
         _track(s, sample.joints)
     vx, vy, wz, expired = _command(s, command, sample.t)
-    dec = _supervise(s, est, sample, expired)
+    dec = _supervise(s, est, sample, expired, vx, vy, wz)
     if dec.action != supervisor.NONE:
         vx = vy = wz = 0.0
     elif "slope" in dec.faults:
         # beyond the rated pitch: only straight uphill, no turning (slope.uphill_only)
         vx, vy = slope.uphill_only(s.support, vx, vy)
         wz = 0.0
+    else:
+        # beyond the turning / traversing ratings: no turn, only up or down the roof
+        if "slope_turn" in dec.faults:
+            wz = 0.0
+        if "slope_across" in dec.faults:
+            vx, vy = slope.fall_line_only(s.support, vx, vy)
 
     # Bus down (the last write failed): hold everything -- targets, gait phase,
     # ramps -- until it is back. The servos keep their last targets on their own;

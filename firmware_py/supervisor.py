@@ -21,9 +21,16 @@ Faults (name: trigger -> action, latched?)
     tilt          body tilt against the support plane > tilt_sit, or the support
                   plane against gravity > slope_sit (slope.py) -> SIT,    latched
     tilt_high     body tilt against the support plane > tilt_crouch -> CROUCH, clears below
-    slope         estimated roof pitch > rated_pitch (slope.py) -> only straight uphill
+    slope         estimated roof pitch (filtered, ``rated_pitch_ticks``) > rated_pitch
+                  (slope.py) -> only straight uphill
                   (the controller removes the twist's downhill part; standing,
                   uphill and along the contour go on; no stand-up), clears below
+    slope_turn    a turn commanded on a roof pitch > rated_turn_pitch -> no turning (the
+                  controller drops the commanded yaw rate; heading hold stays)
+    slope_across  a walk along the contour commanded on a roof pitch > rated_across_pitch
+                  -> only up or down the fall line (the controller drops the walk's
+                  component along the contour); both clear with the command. Both from the envelope: turning and walking across a steeper
+                  roof slide the robot down it (docs/results.md "Envelope")
     slip          the body slides down the roof (slip.py: IMU against the gait's
                   twist, residual downhill travel > slip_distance(_still)) -> HOLD, latched
     margin        stability margin < margin_min, N ticks    -> HOLD,   latched
@@ -72,6 +79,8 @@ FAULT_ACTION = {
     "footholds": HOLD,
     "crease": HOLD,
     "slope": NONE,         # the controller keeps only the uphill walk, no turning (slope.py)
+    "slope_turn": NONE,    # ... drops the commanded yaw rate
+    "slope_across": NONE,  # ... keeps only the walk along the fall line
     "slip": HOLD,
 }
 
@@ -92,6 +101,8 @@ class Observation(NamedTuple):
     voltage: Optional[float] = None     # V
     command_expired: bool = False       # a moving command has expired
     failed_leg: int = -1
+    turning: bool = False               # the command turns (a yaw rate)
+    across: bool = False                # the command walks along the contour (slope.py)
 
 
 class Decision(NamedTuple):
@@ -114,13 +125,14 @@ class SupervisorState:
 
     __slots__ = ("latched", "imu_bad", "bus_bad", "margin_bad", "ik_bad", "battery_bad",
                  "battery_unknown",
-                 "failed_leg")
+                 "failed_leg", "roof_pitch")
 
     def __init__(self, failed_leg: int = -1):
         self.latched: Dict[str, str] = {}
         self.imu_bad = self.bus_bad = self.margin_bad = self.ik_bad = self.battery_bad = 0
         self.battery_unknown = 0
         self.failed_leg = failed_leg
+        self.roof_pitch: Optional[float] = None   # rad, the filtered roof pitch (ratings)
 
     def latch(self, name: str, reason: str) -> None:
         if name not in self.latched:
@@ -173,8 +185,26 @@ def _tilt(p: SupervisorConfig, s: SupervisorState, obs: Observation,
                 % (math.degrees(obs.slope), math.degrees(p.slope_sit)))
     elif tilt > p.tilt_crouch:
         transient.append("tilt_high")
-    if obs.slope > p.rated_pitch:
+    roof = _roof_pitch(p, s, obs)
+    if roof > p.rated_pitch:
         transient.append("slope")
+    if roof > p.rated_turn_pitch and obs.turning:
+        transient.append("slope_turn")
+    if roof > p.rated_across_pitch and obs.across:
+        transient.append("slope_across")
+
+
+def _roof_pitch(p: SupervisorConfig, s: SupervisorState, obs: Observation) -> float:
+    """The roof pitch the ratings are checked against: the support plane's pitch through
+    a first-order filter of ``rated_pitch_ticks`` ticks while on the feet (walking rocks
+    the body +-2 deg at the step rate: on 7/12, 30.3 deg, the raw value crossed the
+    32 deg rating while walking straight up), the raw value off the feet (standing up is
+    refused at once)."""
+    if s.roof_pitch is None or not obs.on_feet:
+        s.roof_pitch = obs.slope
+    else:
+        s.roof_pitch += (obs.slope - s.roof_pitch) / p.rated_pitch_ticks
+    return s.roof_pitch
 
 
 def supervise(p: SupervisorConfig, s: SupervisorState, obs: Observation) -> Decision:

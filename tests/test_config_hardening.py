@@ -72,6 +72,7 @@ def test_bug8_duplicate_key_is_an_error(tmp_path):
     ("battery_low_v: 6.6", "battery_low_v: 0", "supervisor.battery_low_v"),
     ("tilt_sit_deg: 40", "tilt_sit_deg: 90", "supervisor.tilt_sit_deg"),
     ("tilt_sit_deg: 40", "tilt_sit_deg: 25", "supervisor.tilt_crouch_deg"),
+    ("rated_turn_pitch_deg: 4 ", "rated_turn_pitch_deg: 40 ", "supervisor.rated_turn_pitch"),
     ("imu_fault_ticks: 5", "imu_fault_ticks: 100000", "supervisor.imu_fault_ticks"),
     ("imu_fault_ticks: 5", "imu_fault_ticks: 80", "supervisor.imu_fault_ticks"),
     ("  rate_hz: 100\n", "  rate_hz: 1000\n", "loop.rate_hz"),

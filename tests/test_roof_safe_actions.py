@@ -98,3 +98,36 @@ def test_stands_up_on_the_steepest_rated_roof_and_not_beyond(robot):
         assert (st.t_ready is not None and "ready" in seen) == rated, (roof, st.faults, seen[-1])
         assert not sim.truth.fallen(allow_body_contact=not rated)   # (refused: still sitting)
 
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command,fault", [
+    (dict(yaw_rate=math.radians(20)), "slope_turn"),
+    (dict(vx=0.1), "slope_across"),
+])
+def test_a_turn_or_a_walk_across_a_roof_beyond_their_rating_is_refused(robot, command, fault):
+    """Issue 11: turning in place and walking along the contour slide the robot down a
+    roof steeper than their ratings (a full turn on 6/12 slid it 0.5 m, docs/results.md
+    "Envelope"): on 4/12 the command is refused -- the fault says why, the robot stands
+    where it is, facing where it faced (from 1.5 s after ready: the posture compensation
+    first tilts the body ~20 mm over its feet)."""
+    sim = SimHal(robot, terrain="pitch-4/12", seed=0, realism=True, initial="standing")
+    seen = {"faults": set(), "states": set(), "t0": None}
+
+    def on_tick(rec, state):
+        if seen["t0"] is None and rec.state == "ready":
+            seen["t0"] = rec.t
+        if seen["t0"] is not None and "body0" not in seen and rec.t - seen["t0"] >= 1.5:
+            seen["body0"] = sim.truth.body_position().copy()
+            seen["yaw0"] = sim.truth.body_angles()[2]
+        if seen["t0"] is not None:
+            seen["faults"].update(rec.faults)
+            seen["states"].add(rec.state)
+
+    def source(t):
+        return Command(t=t, **command) if seen["t0"] is not None else Command(t=t)
+    loop.run(sim.hal, robot, source, 7.0, on_tick=on_tick)
+    assert fault in seen["faults"] and seen["states"] == {"ready"}, seen
+    moved = sim.truth.body_position() - seen["body0"]
+    assert float(np.linalg.norm(moved)) < 0.005, moved
+    turned = (sim.truth.body_angles()[2] - seen["yaw0"] + math.pi) % (2 * math.pi) - math.pi
+    assert abs(math.degrees(turned)) < 1.0, math.degrees(turned)

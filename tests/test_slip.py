@@ -98,6 +98,17 @@ def test_beyond_the_rating_only_the_uphill_walk_is_kept():
     assert slope.uphill_only(sup, 0.0, -0.1) == (0.0, 0.0)                # straight down
 
 
+def test_beyond_the_traverse_rating_only_the_walk_along_the_fall_line_is_kept():
+    sup = SUPPORT
+    assert np.allclose(slope.fall_line_only(sup, 0.0, 0.1), (0.0, 0.1))   # uphill
+    assert np.allclose(slope.fall_line_only(sup, 0.0, -0.1), (0.0, -0.1))  # downhill
+    assert np.allclose(slope.fall_line_only(sup, 0.05, 0.1), (0.0, 0.1))  # diagonally up
+    assert np.allclose(slope.fall_line_only(sup, 0.05, -0.1), (0.0, -0.1))
+    assert slope.fall_line_only(sup, 0.1, 0.0) == (0.0, 0.0)              # along the contour
+    assert slope.fall_line_only(sup, 0.1, 0.004) == (0.0, 0.0)            # (2 deg off it)
+    assert slope.fall_line_only(slope.LEVEL, 0.1, 0.1) == (0.0, 0.0)      # (level: no line)
+
+
 def test_support_plane_of_a_compensated_body_is_the_roof():
     """The posture compensation levels the body by 11 deg on a 30 deg roof: the body is
     tilted 19 deg against gravity, 11 deg against its feet; the roof is 30 deg."""

@@ -11,7 +11,7 @@ from hexapod.firmware_py.config import load_robot_config
 P = dataclasses.replace(load_robot_config().supervisor, tilt_crouch=math.radians(30),
                         tilt_sit=math.radians(40), margin_min=0.0, margin_ticks=3,
                         ik_fault_ticks=2, imu_fault_ticks=4, bus_fault_ticks=2,
-                        battery_low=6.6, battery_ticks=3)
+                        battery_low=6.6, battery_ticks=3, rated_pitch_ticks=1)
 OK = sv.Observation(attitude_valid=True, on_feet=True, margin=0.05, voltage=8.0)
 
 
@@ -99,6 +99,45 @@ def test_slope_beyond_the_rating_is_its_own_transient_fault():
     # far beyond anything a roof robot stands on: tipping or falling
     s, d = feed(OK._replace(slope=P.slope_sit + 0.01), 1, s)
     assert d.action == sv.SIT and "tilt" in d.latched and "slope" in d.faults
+
+
+def test_turning_and_traversing_have_their_own_lower_ratings():
+    """Issue 11: a turn commanded beyond rated_turn_pitch, a walk along the contour beyond
+    rated_across_pitch are refused (the controller drops them; slope.fall_line_only):
+    transient faults while such a command stands, no stop."""
+    assert P.rated_turn_pitch < P.rated_across_pitch < P.rated_pitch
+    below = math.radians(0.5)
+    both = OK._replace(turning=True, across=True)
+    s, d = feed(both._replace(slope=P.rated_turn_pitch - below), 2)
+    assert d.faults == ()
+    s, d = feed(both._replace(slope=P.rated_turn_pitch + below), 2, s)
+    assert d.faults == ("slope_turn",) and d.action == sv.NONE and d.latched == ()
+    s, d = feed(both._replace(slope=P.rated_across_pitch + below), 2, s)
+    assert d.faults == ("slope_across", "slope_turn") and d.action == sv.NONE
+    s, d = feed(both._replace(slope=P.rated_pitch + below), 2, s)
+    assert d.faults == ("slope", "slope_across", "slope_turn") and d.latched == ()
+    # the same roof with a straight walk up (or standing): nothing to refuse
+    s, d = feed(OK._replace(slope=P.rated_across_pitch + below), 1, s)
+    assert d.faults == ()
+
+
+def test_the_ratings_see_the_roof_pitch_filtered_on_the_feet():
+    """Walking rocks the body +-2 deg at the step rate; the ratings see a first-order
+    filter of rated_pitch_ticks ticks on the feet (a few ticks over the rating are no
+    roof beyond it), the raw pitch off the feet (a stand-up is refused at once)."""
+    p = dataclasses.replace(P, rated_pitch_ticks=50)
+    over = OK._replace(slope=p.rated_pitch + math.radians(2))
+    s = sv.init_supervisor()
+    d = sv.supervise(p, s, OK._replace(slope=p.rated_pitch - math.radians(2)))
+    for _ in range(10):                                 # 0.1 s over: filtered, no fault
+        d = sv.supervise(p, s, over)
+    assert "slope" not in d.faults
+    for _ in range(100):                                # a second over: beyond the rating
+        d = sv.supervise(p, s, over)
+    assert "slope" in d.faults
+    s = sv.init_supervisor()
+    d = sv.supervise(p, s, over._replace(on_feet=False))    # off the feet: at once
+    assert "slope" in d.faults
 
 
 def test_margin_and_ik_only_count_on_feet():
