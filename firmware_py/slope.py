@@ -34,6 +34,7 @@ import numpy as np
 
 MIN_SPEED = 1e-4           # m/s, a walk slower than this is no walk (uphill_only)
 ALONG_FRACTION = 0.5       # fall_line_only keeps a walk at least this much along the line
+ACROSS_TOLERANCE = 0.25    # walks_across: more of the walk than this along the contour
 E_Z = (0.0, 0.0, 1.0)
 Vec3 = Tuple[float, float, float]
 
@@ -115,6 +116,14 @@ def support(up: Vec3, n_nominal: Vec3, rx: float, ry: float) -> Support:
     tilt = math.acos(bz if bz < 1.0 else 1.0)
     pitch = math.acos(c if -1.0 < c < 1.0 else (1.0 if c >= 1.0 else -1.0))
     return Support(tilt, pitch, (bx, by, bz), (-ux, -uy, -uz), (rx, ry))
+
+
+def walks_across(sup: Support, vx: float, vy: float) -> bool:
+    """Does the walk (vx, vy), nominal frame, go along the contour by more than
+    ``ACROSS_TOLERANCE`` of its speed (15 deg off the fall line)? A walk up or down the
+    roof that is a few degrees off its fall line (the heading's error) does not."""
+    dx, dy = sup.downhill
+    return abs(vy * dx - vx * dy) > ACROSS_TOLERANCE * math.hypot(vx, vy)
 
 
 def fall_line_only(sup: Support, vx: float, vy: float) -> Tuple[float, float]:

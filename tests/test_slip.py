@@ -107,6 +107,11 @@ def test_beyond_the_traverse_rating_only_the_walk_along_the_fall_line_is_kept():
     assert slope.fall_line_only(sup, 0.1, 0.0) == (0.0, 0.0)              # along the contour
     assert slope.fall_line_only(sup, 0.1, 0.004) == (0.0, 0.0)            # (2 deg off it)
     assert slope.fall_line_only(slope.LEVEL, 0.1, 0.1) == (0.0, 0.0)      # (level: no line)
+    # what counts as a walk across: more than a quarter of it along the contour
+    assert slope.walks_across(sup, 0.1, 0.0) and slope.walks_across(sup, 0.05, -0.1)
+    assert not slope.walks_across(sup, 0.005, 0.1)                        # 3 deg off: up
+    assert not slope.walks_across(sup, 0.0, -0.1)
+    assert not slope.walks_across(slope.LEVEL, 0.1, 0.0)                  # level: no contour
 
 
 def test_support_plane_of_a_compensated_body_is_the_roof():
