@@ -340,11 +340,11 @@ def step(state: ControllerState, sample: Sample, command: Optional[Command],
         vx, vy = slope.uphill_only(s.support, vx, vy)
         wz = 0.0
     else:
-        # beyond the turning / traversing ratings: no turn, only up or down the roof
+        # beyond the turning / traversing ratings: no turn; no walk off the fall line
         if "slope_turn" in dec.faults:
             wz = 0.0
         if "slope_across" in dec.faults:
-            vx, vy = slope.fall_line_only(s.support, vx, vy)
+            vx = vy = 0.0
 
     # Bus down (the last write failed): hold everything -- targets, gait phase,
     # ramps -- until it is back. The servos keep their last targets on their own;

@@ -19,10 +19,10 @@ a tipping robot. Two quantities are kept apart (issue 11):
 * ``Support.downhill`` -- the fall line in the support plane, as a unit (x, y)
   vector of the nominal body frame (the frame of the gait's twist): beyond the
   rated pitch only the uphill component of the commanded walk is kept and the yaw
-  rate dropped (``uphill_only``); beyond the (lower) turning and traversing ratings
-  only the yaw rate, or the walk's component along the contour, is dropped
-  (``fall_line_only``); ``Support.fall_line`` in the body frame is what slip
-  detection projects on (``slip.py``).
+  rate dropped (``uphill_only``); beyond the (lower) turning and traversing ratings a
+  turn, or a walk more than 15 deg off the fall line (``walks_across``), is refused;
+  ``Support.fall_line`` in the body frame is what slip detection projects on
+  (``slip.py``).
 
 Off the feet (disarmed, calibrating, standing up) the body lies or stands
 parallel to its support: the normal is the body's z axis.
@@ -33,7 +33,6 @@ from typing import NamedTuple, Tuple
 import numpy as np
 
 MIN_SPEED = 1e-4           # m/s, a walk slower than this is no walk (uphill_only)
-ALONG_FRACTION = 0.5       # fall_line_only keeps a walk at least this much along the line
 ACROSS_TOLERANCE = 0.25    # walks_across: more of the walk than this along the contour
 E_Z = (0.0, 0.0, 1.0)
 Vec3 = Tuple[float, float, float]
@@ -121,21 +120,13 @@ def support(up: Vec3, n_nominal: Vec3, rx: float, ry: float) -> Support:
 def walks_across(sup: Support, vx: float, vy: float) -> bool:
     """Does the walk (vx, vy), nominal frame, go along the contour by more than
     ``ACROSS_TOLERANCE`` of its speed (15 deg off the fall line)? A walk up or down the
-    roof that is a few degrees off its fall line (the heading's error) does not."""
+    roof that is a few degrees off its fall line (the heading's error) does not. Beyond
+    ``supervisor.rated_across_pitch_deg`` such a walk is refused (fault
+    ``slope_across``): along the contour and diagonally the robot slides down the roof
+    (50 mm or more per metre in the envelope, docs/results.md "Envelope"), straight up
+    and down it does not."""
     dx, dy = sup.downhill
     return abs(vy * dx - vx * dy) > ACROSS_TOLERANCE * math.hypot(vx, vy)
-
-
-def fall_line_only(sup: Support, vx: float, vy: float) -> Tuple[float, float]:
-    """The walk (vx, vy), nominal frame, reduced to its component along the fall line (up
-    or down the roof): beyond ``supervisor.rated_across_pitch_deg`` walking along the
-    contour slides the robot down the roof (50 mm or more per metre in the envelope,
-    docs/results.md "Envelope"), straight up and down do not."""
-    dx, dy = sup.downhill
-    down = vx * dx + vy * dy
-    if abs(down) < max(MIN_SPEED, ALONG_FRACTION * math.hypot(vx, vy)):
-        return 0.0, 0.0                 # mostly along the contour: no walk (not a crawl
-    return down * dx, down * dy         # up or down the roof the operator did not ask for)
 
 
 def uphill_only(sup: Support, vx: float, vy: float) -> Tuple[float, float]:

@@ -27,9 +27,9 @@ Faults (name: trigger -> action, latched?)
                   uphill and along the contour go on; no stand-up), clears below
     slope_turn    a turn commanded on a roof pitch > rated_turn_pitch -> no turning (the
                   controller drops the commanded yaw rate; heading hold stays)
-    slope_across  a walk along the contour commanded on a roof pitch > rated_across_pitch
-                  -> only up or down the fall line (the controller drops the walk's
-                  component along the contour); both clear with the command. Both from the envelope: turning and walking across a steeper
+    slope_across  a walk more than 15 deg off the fall line commanded on a roof pitch >
+                  rated_across_pitch -> the walk is refused (the robot stands; up and
+                  down the roof go on); both clear with the command. Both from the envelope: turning and walking across a steeper
                   roof slide the robot down it (docs/results.md "Envelope")
     slip          the body slides down the roof (slip.py: IMU against the gait's
                   twist, residual downhill travel > slip_distance(_still)) -> HOLD, latched
@@ -80,7 +80,7 @@ FAULT_ACTION = {
     "crease": HOLD,
     "slope": NONE,         # the controller keeps only the uphill walk, no turning (slope.py)
     "slope_turn": NONE,    # ... drops the commanded yaw rate
-    "slope_across": NONE,  # ... keeps only the walk along the fall line
+    "slope_across": NONE,  # ... refuses a walk off the fall line
     "slip": HOLD,
 }
 

@@ -103,6 +103,7 @@ def test_stands_up_on_the_steepest_rated_roof_and_not_beyond(robot):
 @pytest.mark.parametrize("command,fault", [
     (dict(yaw_rate=math.radians(20)), "slope_turn"),
     (dict(vx=0.1), "slope_across"),
+    (dict(vx=0.07, vy=0.07), "slope_across"),          # diagonally up: refused as well
 ])
 def test_a_turn_or_a_walk_across_a_roof_beyond_their_rating_is_refused(robot, command, fault):
     """Issue 11: turning in place and walking along the contour slide the robot down a

@@ -98,15 +98,8 @@ def test_beyond_the_rating_only_the_uphill_walk_is_kept():
     assert slope.uphill_only(sup, 0.0, -0.1) == (0.0, 0.0)                # straight down
 
 
-def test_beyond_the_traverse_rating_only_the_walk_along_the_fall_line_is_kept():
+def test_a_walk_across_is_one_more_than_15_deg_off_the_fall_line():
     sup = SUPPORT
-    assert np.allclose(slope.fall_line_only(sup, 0.0, 0.1), (0.0, 0.1))   # uphill
-    assert np.allclose(slope.fall_line_only(sup, 0.0, -0.1), (0.0, -0.1))  # downhill
-    assert np.allclose(slope.fall_line_only(sup, 0.05, 0.1), (0.0, 0.1))  # diagonally up
-    assert np.allclose(slope.fall_line_only(sup, 0.05, -0.1), (0.0, -0.1))
-    assert slope.fall_line_only(sup, 0.1, 0.0) == (0.0, 0.0)              # along the contour
-    assert slope.fall_line_only(sup, 0.1, 0.004) == (0.0, 0.0)            # (2 deg off it)
-    assert slope.fall_line_only(slope.LEVEL, 0.1, 0.1) == (0.0, 0.0)      # (level: no line)
     # what counts as a walk across: more than a quarter of it along the contour
     assert slope.walks_across(sup, 0.1, 0.0) and slope.walks_across(sup, 0.05, -0.1)
     assert not slope.walks_across(sup, 0.005, 0.1)                        # 3 deg off: up

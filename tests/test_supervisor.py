@@ -103,7 +103,7 @@ def test_slope_beyond_the_rating_is_its_own_transient_fault():
 
 def test_turning_and_traversing_have_their_own_lower_ratings():
     """Issue 11: a turn commanded beyond rated_turn_pitch, a walk along the contour beyond
-    rated_across_pitch are refused (the controller drops them; slope.fall_line_only):
+    rated_across_pitch are refused (the controller drops them; slope.walks_across):
     transient faults while such a command stands, no stop."""
     assert P.rated_turn_pitch < P.rated_across_pitch < P.rated_pitch
     below = math.radians(0.5)
