@@ -228,8 +228,8 @@ supervisor:
                           # turn in place: 54 mm on 1/12 = 4.8 deg, 0.48 m on 6/12;
                           # docs/results.md "Envelope"): fault "slope_turn", no yaw rate
   rated_across_pitch_deg: 8   # walking along the contour slides it down a steeper roof
-                          # (51 mm per metre on 2/12 = 9.5 deg, 0.25 m on 6/12): fault
-                          # "slope_across": a walk over 15 deg off the fall line is refused
+                          # (51 mm per metre on 2/12 = 9.5 deg, 0.25 m on 6/12): a walk whose
+                          # path crosses a slope steeper than this is refused ("slope_across")
   slope_sit_deg: 45       # support steeper than this is no roof to stand on (tipping over,
                           # falling): sit down (in place) and latch "tilt"
   # Slip (firmware_py/slip.py): the IMU's acceleration down the fall line against the

@@ -275,7 +275,7 @@ def _supervise(s: ControllerState, est: Estimate, sample: Sample,
     # positional, in the field order of Observation (cheaper than keywords, every tick):
     # imu_ok, bus_ok, attitude_valid, pitch, roll, support_tilt, slope, sliding, slip,
     # on_feet, margin, ik_ok, voltage, command_expired, failed_leg, turning, across
-    across = (vx != 0.0 or vy != 0.0) and slope.walks_across(sup, vx, vy)
+    across = slope.across(sup, vx, vy) if vx != 0.0 or vy != 0.0 else 0.0
     obs = supervisor.Observation(
         est.imu_ok, sample.bus_ok, est.valid, est.pitch, est.roll, sup.tilt, sup.pitch, slid,
         s.slip.dist, on_feet, s.margin, s.ik_ok, sample.voltage,

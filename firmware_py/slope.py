@@ -20,7 +20,7 @@ a tipping robot. Two quantities are kept apart (issue 11):
   vector of the nominal body frame (the frame of the gait's twist): beyond the
   rated pitch only the uphill component of the commanded walk is kept and the yaw
   rate dropped (``uphill_only``); beyond the (lower) turning and traversing ratings a
-  turn, or a walk more than 15 deg off the fall line (``walks_across``), is refused;
+  turn, or a walk whose path crosses the slope too steeply (``across``), is refused;
   ``Support.fall_line`` in the body frame is what slip detection projects on
   (``slip.py``).
 
@@ -33,7 +33,6 @@ from typing import NamedTuple, Tuple
 import numpy as np
 
 MIN_SPEED = 1e-4           # m/s, a walk slower than this is no walk (uphill_only)
-ACROSS_TOLERANCE = 0.25    # walks_across: more of the walk than this along the contour
 E_Z = (0.0, 0.0, 1.0)
 Vec3 = Tuple[float, float, float]
 
@@ -117,16 +116,21 @@ def support(up: Vec3, n_nominal: Vec3, rx: float, ry: float) -> Support:
     return Support(tilt, pitch, (bx, by, bz), (-ux, -uy, -uz), (rx, ry))
 
 
-def walks_across(sup: Support, vx: float, vy: float) -> bool:
-    """Does the walk (vx, vy), nominal frame, go along the contour by more than
-    ``ACROSS_TOLERANCE`` of its speed (15 deg off the fall line)? A walk up or down the
-    roof that is a few degrees off its fall line (the heading's error) does not. Beyond
-    ``supervisor.rated_across_pitch_deg`` such a walk is refused (fault
-    ``slope_across``): along the contour and diagonally the robot slides down the roof
-    (50 mm or more per metre in the envelope, docs/results.md "Envelope"), straight up
-    and down it does not."""
+def across(sup: Support, vx: float, vy: float) -> float:
+    """How much the walk (vx, vy), nominal frame, crosses the fall line: the sine of the
+    angle between them (0: straight up or down, 1: along the contour; 0 for no walk or
+    level support). The roof's slope across the walking direction is then
+    ``asin(sin(pitch) * across)``: beyond ``supervisor.rated_across_pitch_deg`` such a walk
+    is refused (fault ``slope_across``) -- along the contour and diagonally the robot
+    slides down the roof (50 mm or more per metre in the envelope, docs/results.md
+    "Envelope"), straight up and down it does not. Near a crease the plane through
+    three stance feet on two faces turns sideways (25 deg walking up to the paper's
+    ridge) but is nearly level there, so the slope across the walk stays small."""
     dx, dy = sup.downhill
-    return abs(vy * dx - vx * dy) > ACROSS_TOLERANCE * math.hypot(vx, vy)
+    v = math.hypot(vx, vy)
+    if v <= 0.0:
+        return 0.0
+    return abs(vy * dx - vx * dy) / v
 
 
 def uphill_only(sup: Support, vx: float, vy: float) -> Tuple[float, float]:

@@ -27,9 +27,10 @@ Faults (name: trigger -> action, latched?)
                   uphill and along the contour go on; no stand-up), clears below
     slope_turn    a turn commanded on a roof pitch > rated_turn_pitch -> no turning (the
                   controller drops the commanded yaw rate; heading hold stays)
-    slope_across  a walk more than 15 deg off the fall line commanded on a roof pitch >
-                  rated_across_pitch -> the walk is refused (the robot stands; up and
-                  down the roof go on); both clear with the command. Both from the envelope: turning and walking across a steeper
+    slope_across  a walk commanded across a roof whose slope across the walking direction
+                  (asin(sin(pitch) * Observation.across)) > rated_across_pitch -> the
+                  walk is refused (the robot stands; up and down the roof go on); both
+                  clear with the command. Both from the envelope: turning and walking across a steeper
                   roof slide the robot down it (docs/results.md "Envelope")
     slip          the body slides down the roof (slip.py: IMU against the gait's
                   twist, residual downhill travel > slip_distance(_still)) -> HOLD, latched
@@ -102,7 +103,7 @@ class Observation(NamedTuple):
     command_expired: bool = False       # a moving command has expired
     failed_leg: int = -1
     turning: bool = False               # the command turns (a yaw rate)
-    across: bool = False                # the command walks along the contour (slope.py)
+    across: float = 0.0                 # how much the command crosses the fall line (slope.py)
 
 
 class Decision(NamedTuple):
@@ -188,10 +189,14 @@ def _tilt(p: SupervisorConfig, s: SupervisorState, obs: Observation,
     roof = _roof_pitch(p, s, obs)
     if roof > p.rated_pitch:
         transient.append("slope")
-    if roof > p.rated_turn_pitch and obs.turning:
+    # the turning and traversing ratings need the support plane steep now as well: over a
+    # crest the filtered pitch still reads the face behind while the plane through feet on
+    # both faces is near level and turns sideways
+    steep = min(roof, obs.slope)
+    if steep > p.rated_turn_pitch and obs.turning:
         transient.append("slope_turn")
-    if roof > p.rated_across_pitch and obs.across:
-        transient.append("slope_across")
+    if math.asin(min(1.0, math.sin(steep) * obs.across)) > p.rated_across_pitch:
+        transient.append("slope_across")   # the roof's slope across the walking direction
 
 
 def _roof_pitch(p: SupervisorConfig, s: SupervisorState, obs: Observation) -> float:

@@ -7,6 +7,7 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 
 from hexapod.firmware_py import kinematics, slip, slope, supervisor as sv
 from hexapod.firmware_py.config import load_robot_config
@@ -98,13 +99,13 @@ def test_beyond_the_rating_only_the_uphill_walk_is_kept():
     assert slope.uphill_only(sup, 0.0, -0.1) == (0.0, 0.0)                # straight down
 
 
-def test_a_walk_across_is_one_more_than_15_deg_off_the_fall_line():
+def test_how_much_a_walk_crosses_the_fall_line():
     sup = SUPPORT
-    # what counts as a walk across: more than a quarter of it along the contour
-    assert slope.walks_across(sup, 0.1, 0.0) and slope.walks_across(sup, 0.05, -0.1)
-    assert not slope.walks_across(sup, 0.005, 0.1)                        # 3 deg off: up
-    assert not slope.walks_across(sup, 0.0, -0.1)
-    assert not slope.walks_across(slope.LEVEL, 0.1, 0.0)                  # level: no contour
+    assert slope.across(sup, 0.1, 0.0) == pytest.approx(1.0)              # along the contour
+    assert slope.across(sup, 0.05, -0.05) == pytest.approx(math.sqrt(0.5))   # diagonal
+    assert slope.across(sup, 0.0, -0.1) == pytest.approx(0.0, abs=1e-12)  # straight down
+    assert slope.across(sup, 0.0, 0.0) == 0.0                             # no walk
+    assert slope.across(slope.LEVEL, 0.1, 0.0) == 0.0                     # level: no line
 
 
 def test_support_plane_of_a_compensated_body_is_the_roof():

@@ -103,11 +103,12 @@ def test_slope_beyond_the_rating_is_its_own_transient_fault():
 
 def test_turning_and_traversing_have_their_own_lower_ratings():
     """Issue 11: a turn commanded beyond rated_turn_pitch, a walk along the contour beyond
-    rated_across_pitch are refused (the controller drops them; slope.walks_across):
-    transient faults while such a command stands, no stop."""
+    rated_across_pitch (the roof's slope across the walking direction) are refused (the
+    controller drops them; slope.across): transient faults while such a command stands,
+    no stop."""
     assert P.rated_turn_pitch < P.rated_across_pitch < P.rated_pitch
     below = math.radians(0.5)
-    both = OK._replace(turning=True, across=True)
+    both = OK._replace(turning=True, across=1.0)
     s, d = feed(both._replace(slope=P.rated_turn_pitch - below), 2)
     assert d.faults == ()
     s, d = feed(both._replace(slope=P.rated_turn_pitch + below), 2, s)
@@ -119,6 +120,12 @@ def test_turning_and_traversing_have_their_own_lower_ratings():
     # the same roof with a straight walk up (or standing): nothing to refuse
     s, d = feed(OK._replace(slope=P.rated_across_pitch + below), 1, s)
     assert d.faults == ()
+    # diagonally: the slope across the walk is sin(45 deg) of the pitch
+    diag = OK._replace(across=math.sqrt(0.5))
+    s, d = feed(diag._replace(slope=P.rated_across_pitch * 1.3), 1)
+    assert d.faults == ()
+    s, d = feed(diag._replace(slope=P.rated_across_pitch * 1.5), 1, s)
+    assert d.faults == ("slope_across",)
 
 
 def test_the_ratings_see_the_roof_pitch_filtered_on_the_feet():
