@@ -173,12 +173,13 @@ def test_bad_arguments_are_one_clear_message(capsys):
 
 def test_one_real_short_cell_across_a_roof_and_a_short_stand(capsys, tmp_path):
     out = str(tmp_path / "env.json")
-    assert cli.main(["experiment", "envelope", "--trials", "1", "--pitches", "3",
+    # (1/12: across a steeper roof the walk is refused, supervisor.rated_across_pitch_deg)
+    assert cli.main(["experiment", "envelope", "--trials", "1", "--pitches", "1",
                      "--directions", "across-right,stand", "--distance", "0.25",
                      "--stand-time", "6", "--json", "--quiet", "--out", out]) == 0
     res = json.loads(capsys.readouterr().out)
     walk, stand = res["runs"]
-    assert walk["terrain"] == "pitch-3/12" and walk["outcome"] == "ok" and walk["success"]
+    assert walk["terrain"] == "pitch-1/12" and walk["outcome"] == "ok" and walk["success"]
     assert 0.25 <= walk["distance_made_good_m"] < 0.4 and walk["faults"] == []
     assert len(walk["slip_mm"]) == 6 and all(v >= 0 for v in walk["slip_mm"])
     assert all(p >= n - 1e-6 for p, n in zip(walk["slip_path_mm"], walk["slip_mm"]))
