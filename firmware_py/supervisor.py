@@ -66,6 +66,7 @@ from typing import Dict, List, NamedTuple, Optional, Tuple
 from .config import SupervisorConfig
 
 NONE, HOLD, CROUCH, SIT, DISARM = 0, 1, 2, 3, 4
+RATING_HYSTERESIS = math.radians(1.0)   # slope_turn / slope_across hold this far below
 ACTION_NAMES = ("none", "hold", "crouch", "sit", "disarm")
 FAULT_ACTION = {
     "imu": SIT, "bus": HOLD, "tilt": SIT, "tilt_high": CROUCH, "margin": HOLD,
@@ -126,7 +127,7 @@ class SupervisorState:
 
     __slots__ = ("latched", "imu_bad", "bus_bad", "margin_bad", "ik_bad", "battery_bad",
                  "battery_unknown",
-                 "failed_leg", "roof_pitch")
+                 "failed_leg", "roof_pitch", "refusing")
 
     def __init__(self, failed_leg: int = -1):
         self.latched: Dict[str, str] = {}
@@ -134,6 +135,7 @@ class SupervisorState:
         self.battery_unknown = 0
         self.failed_leg = failed_leg
         self.roof_pitch: Optional[float] = None   # rad, the filtered roof pitch (ratings)
+        self.refusing: Tuple[bool, bool] = (False, False)   # slope_turn, slope_across on
 
     def latch(self, name: str, reason: str) -> None:
         if name not in self.latched:
@@ -192,10 +194,20 @@ def _tilt(p: SupervisorConfig, s: SupervisorState, obs: Observation,
     # the turning and traversing ratings need the support plane steep now as well: over a
     # crest the filtered pitch still reads the face behind while the plane through feet on
     # both faces is near level and turns sideways
+    # both faults hold while their command stands and the filtered pitch is within
+    # RATING_HYSTERESIS of the rating (near the rating the noise would let the robot turn
+    # in bursts: 25 mm of slide in a full turn refused on 1/12)
     steep = min(roof, obs.slope)
-    if steep > p.rated_turn_pitch and obs.turning:
+    turn, cross = s.refusing
+    t_lim, a_lim = p.rated_turn_pitch, p.rated_across_pitch
+    turn = obs.turning and (steep > t_lim or turn and roof > t_lim - RATING_HYSTERESIS)
+    k = obs.across
+    cross = k > 0.0 and (math.sin(steep) * k > math.sin(a_lim) or
+                         cross and math.sin(roof) * k > math.sin(a_lim - RATING_HYSTERESIS))
+    s.refusing = (turn, cross)
+    if turn:
         transient.append("slope_turn")
-    if math.asin(min(1.0, math.sin(steep) * obs.across)) > p.rated_across_pitch:
+    if cross:
         transient.append("slope_across")   # the roof's slope across the walking direction
 
 

@@ -120,6 +120,17 @@ def test_turning_and_traversing_have_their_own_lower_ratings():
     # the same roof with a straight walk up (or standing): nothing to refuse
     s, d = feed(OK._replace(slope=P.rated_across_pitch + below), 1, s)
     assert d.faults == ()
+    # once refused, a turn stays refused while it is commanded and the roof is within the
+    # hysteresis of the rating (no turning in bursts on the noise)
+    s, d = feed(both._replace(slope=P.rated_turn_pitch + below), 1)
+    s, d = feed(both._replace(slope=P.rated_turn_pitch - below), 1, s)
+    assert "slope_turn" in d.faults
+    s, d = feed(both._replace(slope=P.rated_turn_pitch - 3 * below), 1, s)
+    assert "slope_turn" not in d.faults
+    s, d = feed(both._replace(slope=P.rated_turn_pitch + below), 1, s)
+    s, d = feed(both._replace(slope=P.rated_turn_pitch - below, turning=False), 1, s)
+    s, d = feed(both._replace(slope=P.rated_turn_pitch - below), 1, s)
+    assert "slope_turn" not in d.faults                 # a new command: judged afresh
     # diagonally: the slope across the walk is sin(45 deg) of the pitch
     diag = OK._replace(across=math.sqrt(0.5))
     s, d = feed(diag._replace(slope=P.rated_across_pitch * 1.3), 1)
