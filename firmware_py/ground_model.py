@@ -54,7 +54,8 @@ and the model *is* the plane -- the robot as shipped (config check).
 
 Pure logic, numbers in and out; the classes update their own state in place.
 """
-from typing import List, Optional
+import math
+from typing import List, Optional, Sequence
 
 import numpy as np
 
@@ -67,7 +68,8 @@ _ESTABLISHED = 0.03    # m: a facet whose points spread this much (std) every wa
 
 
 def _spread(pts: np.ndarray) -> float:
-    """Smallest standard deviation of the points' plan positions over all directions."""
+    """Smallest standard deviation of the points' plan positions over all directions (the
+    definition; the model computes it from a facet's running sums, ``Facet.spread``)."""
     if len(pts) < 3:
         return 0.0
     d = pts[:, :2] - pts[:, :2].mean(axis=0)
@@ -75,19 +77,90 @@ def _spread(pts: np.ndarray) -> float:
 
 
 class Facet:
-    """One planar face z = a + b x + c y (world), fitted to its points."""
+    """One planar face z = a + b x + c y (world), fitted to its points.
 
-    __slots__ = ("coef", "prior")
+    The fit is incremental: ``sums`` are the running sums of the facet's points about
+    ``origin`` (a point of the facet: small numbers, exact differences) --
+    n, Sx, Sy, Sz, Sxx, Sxy, Syy, Sxz, Syz -- and ``fit`` solves the normal equations of
+    ``GroundModel._fit`` (the least-squares plane with the slope prior) from them, a
+    2 x 2 system in plain floats instead of a fresh ``lstsq`` over every point at every
+    touch-down. A point taken updates the sums (``take``); a facet that loses points
+    (forgotten, replaced) has them recomputed from the points it keeps
+    (``GroundModel._rebuild``): a removal never subtracts, so no rounding builds up
+    however long the model runs."""
 
-    def __init__(self, coef: np.ndarray, prior: np.ndarray):
+    __slots__ = ("coef", "prior", "origin", "sums")
+
+    def __init__(self, coef: np.ndarray, prior: np.ndarray,
+                 origin: Optional[Sequence[float]] = None):
         self.coef = np.array(coef, float)      # (a, b, c)
         self.prior = np.array(prior, float)    # (b, c): slope prior
+        # the running sums' reference point (world) and the sums about it
+        self.origin = [0.0, 0.0, 0.0] if origin is None else [float(v) for v in origin]
+        self.sums: List[float] = [0] + [0.0] * 8   # n, Sx, Sy, Sz, Sxx, Sxy, Syy, Sxz, Syz
 
     def z(self, xy: np.ndarray) -> np.ndarray:
         return self.coef[0] + xy[..., 0] * self.coef[1] + xy[..., 1] * self.coef[2]
 
     def copy(self) -> "Facet":
-        return Facet(self.coef, self.prior)
+        c = Facet(self.coef, self.prior, self.origin)
+        c.sums = list(self.sums)
+        return c
+
+    @property
+    def n(self) -> int:
+        """Points in the facet."""
+        return int(self.sums[0])
+
+    def take(self, q: np.ndarray) -> None:
+        """Add world point ``q`` to the running sums."""
+        _accumulate(self.sums, self.origin, q)
+
+    def fit(self, w: float, q: Optional[np.ndarray] = None) -> np.ndarray:
+        """(a, b, c) of the facet's points (and ``q`` if given, without taking it): the
+        least squares of ``GroundModel._fit`` with the prior weighing ``w``, from the
+        sums (centred: the normal equations of the slope about the centroid)."""
+        s = self.sums
+        if q is not None:
+            s = list(s)
+            _accumulate(s, self.origin, q)
+        n, sx, sy, sz, sxx, sxy, syy, sxz, syz = s
+        cx, cy, cz = sx / n, sy / n, sz / n
+        w2 = w * w
+        pb, pc = self.prior.tolist()
+        a11, a12, a22 = sxx - sx * cx + w2, sxy - sx * cy, syy - sy * cy + w2
+        r1, r2 = sxz - sx * cz + w2 * pb, syz - sy * cz + w2 * pc
+        det = a11 * a22 - a12 * a12              # > 0: w > 0 (prior_weight > 0)
+        b = (a22 * r1 - a12 * r2) / det
+        c = (a11 * r2 - a12 * r1) / det
+        ox, oy, oz = self.origin
+        return np.array([cz + oz - (cx + ox) * b - (cy + oy) * c, b, c])
+
+    def spread(self) -> float:
+        """``_spread`` of the facet's points, from the sums: the smallest standard
+        deviation of their plan positions over all directions (0 below 3 points)."""
+        n, sx, sy, _, sxx, sxy, syy, _, _ = self.sums
+        if n < 3:
+            return 0.0
+        vxx, vxy, vyy = (sxx - sx * sx / n) / n, (sxy - sx * sy / n) / n, (syy - sy * sy / n) / n
+        low = 0.5 * (vxx + vyy) - math.hypot(0.5 * (vxx - vyy), vxy)   # smaller eigenvalue
+        return math.sqrt(max(0.0, low))
+
+
+def _accumulate(s: List[float], origin: List[float], q: np.ndarray) -> None:
+    """Add point ``q`` (world) to running sums ``s`` about ``origin`` (``Facet.sums``)."""
+    x, y, z = q.tolist()
+    ox, oy, oz = origin
+    x, y, z = x - ox, y - oy, z - oz
+    s[0] += 1
+    s[1] += x
+    s[2] += y
+    s[3] += z
+    s[4] += x * x
+    s[5] += x * y
+    s[6] += y * y
+    s[7] += x * z
+    s[8] += y * z
 
 
 class GroundModel:
@@ -145,6 +218,7 @@ class GroundModel:
         self.pts = np.vstack([self.pts, pts])
         self.facet_of = np.append(self.facet_of, np.full(len(pts), len(self.facets) - 1))
         self.added += len(pts)
+        self._rebuild(len(self.facets) - 1)
         self._refit(len(self.facets) - 1)
 
     def _add_one(self, q: np.ndarray) -> None:
@@ -163,13 +237,13 @@ class GroundModel:
         k = self._facet_for(q)
         self.pts = np.vstack([self.pts, q[None, :]])
         self.facet_of = np.append(self.facet_of, k)
+        self.facets[k].take(q)
         self.added += 1
         if len(self.pts) > p.memory:
             keep = np.ones(len(self.pts), bool)
             keep[: len(self.pts) - p.memory] = False
             self._keep(keep)
-        else:
-            self._refit(self.facet_of[-1])
+        self._refit(self.facet_of[-1])
 
     def _facet_for(self, q: np.ndarray) -> int:
         """Index of the facet ``q`` belongs to: the nearest plane within ``facet_tol`` of
@@ -181,16 +255,17 @@ class GroundModel:
         cand = []
         for k, f in enumerate(self.facets):
             cand.append((abs(float(q[2] - f.z(q[:2]))), k))
+        w = self.p.prior_weight * _PRIOR_LEVER
         for r, k in sorted(cand):
-            m = self.facet_of == k
-            if _spread(self.pts[m]) >= _ESTABLISHED:   # a plane its points fix: within tol
+            f = self.facets[k]
+            if f.spread() >= _ESTABLISHED:   # a plane its points fix: within tol
                 if r <= tol:
                     return k
                 continue
             # a young facet (its slope is mostly prior): does a plane through it and q
             # still pass within tolerance of all of them?
-            pts = np.vstack([self.pts[m], q[None, :]])
-            coef = self._fit(pts, self.facets[k].prior)
+            pts = np.vstack([self.pts[self.facet_of == k], q[None, :]])
+            coef = f.fit(w, q)
             if float(np.abs(pts[:, 2] - coef[0] - pts[:, :2] @ coef[1:]).max()) <= tol:
                 return k
         # a new facet: through q, with the slope of the ground it was found from
@@ -199,28 +274,47 @@ class GroundModel:
             j = int(np.argmin(np.hypot(self.pts[:, 0] - q[0], self.pts[:, 1] - q[1])))
             prior = self.facets[self.facet_of[j]].coef[1:].copy()
         a = q[2] - q[0] * prior[0] - q[1] * prior[1]
-        self.facets.append(Facet(np.r_[a, prior], prior))
+        self.facets.append(Facet(np.r_[a, prior], prior, origin=q.tolist()))
         return len(self.facets) - 1
 
     def _keep(self, keep: np.ndarray) -> None:
-        """Keep only the points ``keep``; drop facets left without points; refit."""
+        """Keep only the points ``keep``; drop facets left without points; refit the
+        facets that lost points (the others' fits do not change)."""
+        lost = set(self.facet_of[~keep].tolist())
         self.pts, self.facet_of = self.pts[keep], self.facet_of[keep]
-        used = sorted(set(int(k) for k in self.facet_of))
+        self._shape_cache = self._member_cache = self._crease_cache = None
+        used = sorted(set(self.facet_of.tolist()))
         if len(used) != len(self.facets):
             remap = {k: n for n, k in enumerate(used)}
             self.facets = [self.facets[k] for k in used]
             self.facet_of = np.array([remap[int(k)] for k in self.facet_of], int)
-        for k in range(len(self.facets)):
+            lost = set(remap[k] for k in lost if k in remap)
+        for k in sorted(lost):
+            self._rebuild(k)
             self._refit(k)
 
+    def _rebuild(self, k: int) -> None:
+        """Facet ``k``'s running sums anew from its points, about the first of them."""
+        f = self.facets[k]
+        pts = self.pts[self.facet_of == k]
+        f.origin = pts[0].tolist()
+        d = pts - pts[0]
+        x, y, z = d[:, 0], d[:, 1], d[:, 2]
+        f.sums = [len(pts)] + [float(v) for v in (x.sum(), y.sum(), z.sum(), x @ x, x @ y,
+                                                   y @ y, x @ z, y @ z)]
+
     def _refit(self, k: int) -> None:
+        """Facet ``k``'s plane from its running sums (``Facet.fit``: ``_fit``'s least
+        squares, incrementally)."""
         self._shape_cache = self._member_cache = self._crease_cache = None
         f = self.facets[k]
-        f.coef = self._fit(self.pts[self.facet_of == k], f.prior)
+        f.coef = f.fit(self.p.prior_weight * _PRIOR_LEVER)
 
     def _fit(self, pts: np.ndarray, prior: np.ndarray) -> np.ndarray:
         """(a, b, c): least squares of ``pts`` about their centroid, the slope prior
-        ``prior`` weighing like ``prior_weight`` points at 0.1 m."""
+        ``prior`` weighing like ``prior_weight`` points at 0.1 m. The definition of the
+        fit; the model keeps it incrementally (``Facet.fit``, equal to this up to
+        rounding: tests/test_ground_model.py)."""
         c = pts.mean(axis=0)
         d = pts - c
         w = self.p.prior_weight * _PRIOR_LEVER

@@ -100,6 +100,47 @@ def test_points_far_behind_are_forgotten(cfg):
     assert len(m.pts) == 1
 
 
+def _assert_fits_are_fresh_least_squares(m):
+    """Every facet's incremental plane and spread equal a fresh least-squares fit
+    (``GroundModel._fit``, ``_spread``) of the points it holds now."""
+    assert sum(f.n for f in m.facets) == len(m.pts)
+    for k, f in enumerate(m.facets):
+        pts = m.pts[m.facet_of == k]
+        assert f.n == len(pts) > 0
+        np.testing.assert_allclose(f.coef, m._fit(pts, f.prior), rtol=1e-9, atol=1e-12)
+        assert f.spread() == pytest.approx(ground_model._spread(pts), rel=1e-9, abs=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_incremental_facet_fit_equals_a_fresh_least_squares_fit(cfg, seed):
+    """Adds, replacements (a touch-down overwriting another facet's points nearby),
+    forgetting (far behind, and beyond ``memory``): after each, the running sums give
+    the same planes as ``lstsq`` over the facets' points (seeded, a ridge walked over
+    with wrong contacts and long strides)."""
+    rng = np.random.default_rng(seed)
+    roof = _crease(15.0, -15.0, y_c=0.6)
+    m = ground_model.GroundModel(cfg.ground_model)
+    m.add_plane(_touchdowns(rng, 6, -0.2, 0.2, roof))
+    _assert_fits_are_fresh_least_squares(m)
+    y = 0.2
+    replaced = forgotten = 0
+    for _ in range(120):
+        y += rng.uniform(0.0, 0.04)
+        q = _touchdowns(rng, int(rng.integers(1, 4)), y - 0.05, y + 0.05, roof)
+        if rng.random() < 0.1:
+            q[0, 2] += rng.choice([-1.0, 1.0]) * rng.uniform(0.015, 0.04)   # a wrong contact
+        n, rej = len(m.pts), m.rejected
+        m.add(q, near=np.array([0.0, y, 0.0]))
+        replaced += m.rejected - rej
+        forgotten += n + len(q) - len(m.pts) - (m.rejected - rej)
+        _assert_fits_are_fresh_least_squares(m)
+    assert replaced > 0 and forgotten > 0 and len(m.pts) == cfg.ground_model.memory
+    c = m.copy()                        # a copy carries its sums
+    c.add(_touchdowns(rng, 3, y, y + 0.05, roof))
+    _assert_fits_are_fresh_least_squares(c)
+    _assert_fits_are_fresh_least_squares(m)
+
+
 def _walk(cfg, slope_deg, seconds, att_noise_deg=0.0, seed=0, drift_at=None):
     """Drive GroundFootholds.observe with the gait's own feet on an ideal roof: the body
     walks forward at 0.1 m/s along a plane of ``slope_deg``; returns (model, true
