@@ -76,18 +76,36 @@ LEVEL = Support()
 def support_normal(feet: np.ndarray, stance: np.ndarray) -> Vec3:
     """Unit normal (+z side) of the plane through the stance feet (least squares), in the
     frame of ``feet``; the frame's z axis with fewer than 3 stance feet or all at one
-    height."""
-    f = feet[stance]
-    if len(f) < 3:
+    height.
+
+    The plane z = c + gx x + gy y from its normal equations about the feet's centroid,
+    in plain floats (at most 6 feet, every tick: a ``lstsq`` costs ten times more);
+    ``lstsq`` (the minimum-norm answer) where the feet are (nearly) in a line."""
+    f = feet[stance].tolist()
+    n = len(f)
+    if n < 3:
         return E_Z
-    z = f[:, 2]
-    if float(z.max() - z.min()) < 1e-6:
+    zs = [p[2] for p in f]
+    if max(zs) - min(zs) < 1e-6:
         return E_Z
-    a = np.column_stack((f[:, 0], f[:, 1], np.ones(len(f))))
-    try:
-        (gx, gy, _), *_ = np.linalg.lstsq(a, z, rcond=None)
-    except np.linalg.LinAlgError:      # pragma: no cover - collinear feet
-        return E_Z
+    cx = sum(p[0] for p in f) / n
+    cy = sum(p[1] for p in f) / n
+    cz = sum(zs) / n
+    sxx = sxy = syy = sxz = syz = 0.0
+    for x, y, z in f:
+        x, y, z = x - cx, y - cy, z - cz
+        sxx += x * x
+        sxy += x * y
+        syy += y * y
+        sxz += x * z
+        syz += y * z
+    det = sxx * syy - sxy * sxy
+    if det > 1e-9 * (sxx + syy) ** 2:
+        gx = (syy * sxz - sxy * syz) / det
+        gy = (sxx * syz - sxy * sxz) / det
+    else:                              # the feet in a line: the minimum-norm plane
+        a = np.array([[p[0], p[1], 1.0] for p in f])
+        (gx, gy, _), *_ = np.linalg.lstsq(a, np.array(zs), rcond=None)
     k = 1.0 / math.sqrt(float(gx) ** 2 + float(gy) ** 2 + 1.0)
     return (-float(gx) * k, -float(gy) * k, k)
 
