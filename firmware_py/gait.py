@@ -521,13 +521,14 @@ def touchdown_point(ni, vx: float, vy: float, wz: float, t_stance: float
 def swing_progress(gp: GaitParams, gs: GaitState) -> np.ndarray:
     """(6,) normalised swing time u in [0, 1] of each swinging foot, -1 for the others
     (feet in stance, skipping a swing, or parked)."""
-    u = np.full(6, -1.0)
+    u = [-1.0] * 6
     sw = gp.swing_fraction
+    phase, offsets, swing = gs.phase, gp.offsets, gs.swing.tolist()
     for i in range(6):
-        if gs.swing[i] and i != gp.failed_leg:
-            lam = (gs.phase - gp.offsets[i]) % 1.0
+        if swing[i] and i != gp.failed_leg:
+            lam = (phase - offsets[i]) % 1.0
             u[i] = 0.0 if lam > 1.0 - _EPS else min(1.0, lam / sw)
-    return u
+    return np.array(u)
 
 
 def touchdown_points(gp: GaitParams, vx: float, vy: float, wz: float) -> np.ndarray:

@@ -472,7 +472,7 @@ class GroundFootholds(FootholdSource):
         standing = o.support & o.stance
         keep = standing & self.anchored
         if keep.any():
-            self.pos = (self.anchor[keep] - rel[keep]).mean(axis=0)
+            self.pos = (self.anchor[keep] - rel[keep]).sum(axis=0) / int(keep.sum())   # mean
         self.anchored &= standing
         new = standing & ~self.anchored
         if new.any():

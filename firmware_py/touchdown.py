@@ -311,7 +311,7 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
     if not stop and rate > 0.0 and (tp.level_to_probe or not ts.searching.any()):
         ahead = (swing_u >= 0.0) & ~ts.landed & ~ts.searching & level_ahead
         _level(tp, ts, neutral_xy, legs, rate * dt, None if expect is None else
-               np.where(ahead, np.clip(expect, -tp.reach, tp.max_rise), ts.dz))
+               np.where(ahead, _clip(expect, -tp.reach, tp.max_rise), ts.dz))
     _lean_away(tp, ts, neutral_xy, legs, swing_u, step_v)
     out = compose(ts, feet, swing_u, nominal_z, legs)
     ts.last[:] = out[:, 2] - nominal_z
@@ -366,7 +366,7 @@ def _level(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
         k = min(1.0, step_max / worst)
         step = k * plane
         step[~legs] = 0.0
-        ts.dz[:] = np.clip(ts.dz - step, -tp.reach, tp.max_rise)
+        ts.dz[:] = _clip(ts.dz - step, -tp.reach, tp.max_rise)
         ts.lift -= step                               # (the same body frame for the swings)
 
 
@@ -419,10 +419,17 @@ def _lean_away(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
     ts.offset[carried] += err                         # a rigid move of the body
     # a swinging foot carrying an offset left from a search drifts to the shared one
     free = legs & (swing_u >= 0.0) & ~ts.landed & ~fixed
-    for i in np.flatnonzero(free):
-        d = ts.shift - ts.offset[i]
-        e = float(np.hypot(d[0], d[1]))
-        ts.offset[i] += d if e <= step_v else d * (step_v / e)
+    if free.any():
+        d = ts.shift - ts.offset[free]
+        gap = np.hypot(d[:, 0], d[:, 1])
+        far = gap > step_v
+        d[far] *= (step_v / gap[far])[:, None]
+        ts.offset[free] += d
+
+
+def _clip(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """``np.clip(x, lo, hi)``, the same numbers at a fifth of its cost (numpy < 1.25)."""
+    return np.minimum(np.maximum(x, lo), hi)
 
 
 _PINV: Dict[bytes, np.ndarray] = {}
