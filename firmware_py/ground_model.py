@@ -369,13 +369,20 @@ class GroundModel:
         return self._member_cache
 
     def _shapes(self) -> np.ndarray:
-        """(nf, nf) ``_shape`` of every facet pair (cached until the model changes)."""
+        """(nf, nf) ``_shape`` of every facet pair (cached until the model changes), all
+        pairs at once: every facet's plane over every point, then per pair whether all
+        of one facet's points lie below (above) the other's plane by ``facet_tol``."""
         if self._shape_cache is None:
-            nf = len(self.facets)
-            m = np.zeros((nf, nf), int)
-            for a in range(nf):
-                for b in range(a + 1, nf):
-                    m[a, b] = m[b, a] = self._shape(a, b)
+            coef = np.array([f.coef for f in self.facets])           # (nf, 3)
+            x, y = self.pts[:, 0:1], self.pts[:, 1:2]
+            over = coef[:, 0] + x * coef[:, 1] + y * coef[:, 2] - self.pts[:, 2:3]   # (P, nf)
+            tol = self.p.facet_tol
+            members = self._members().astype(int)                    # (nf, P)
+            # [a, b]: all of facet a's points are below (above) facet b's plane
+            below = members @ (~(over > tol)).astype(int) == 0
+            above = members @ (~(over < -tol)).astype(int) == 0
+            m = np.where(below & below.T, 1, np.where(above & above.T, -1, 0))
+            np.fill_diagonal(m, 0)
             self._shape_cache = m
         return self._shape_cache
 

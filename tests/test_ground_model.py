@@ -135,6 +135,9 @@ def test_the_incremental_facet_fit_equals_a_fresh_least_squares_fit(cfg, seed):
         forgotten += n + len(q) - len(m.pts) - (m.rejected - rej)
         _assert_fits_are_fresh_least_squares(m)
     assert replaced > 0 and forgotten > 0 and len(m.pts) == cfg.ground_model.memory
+    shapes = m._shapes()                # all pairs at once: as one pair at a time
+    assert [[m._shape(a, b) if a != b else 0 for b in range(len(m.facets))]
+            for a in range(len(m.facets))] == shapes.tolist()
     c = m.copy()                        # a copy carries its sums
     c.add(_touchdowns(rng, 3, y, y + 0.05, roof))
     _assert_fits_are_fresh_least_squares(c)
