@@ -354,12 +354,13 @@ class GroundModel:
         facet): facets of three points or more, the angle between their normals (cached
         until the model changes)."""
         if self._crease_cache is None:
-            fs = [f for k, f in enumerate(self.facets) if (self.facet_of == k).sum() >= 3]
+            fs = [f.coef.tolist() for f in self.facets if f.n >= 3]
             self._crease_cache = 0.0
             if len(fs) >= 2:
-                n = np.array([[-f.coef[1], -f.coef[2], 1.0] for f in fs])
-                n /= np.linalg.norm(n, axis=1)[:, None]
-                self._crease_cache = float(np.arccos(np.clip(n @ n.T, -1.0, 1.0).min()))
+                n = np.array([[-b, -c, 1.0] for _, b, c in fs])
+                n /= np.sqrt((n * n).sum(axis=1))[:, None]          # (np.linalg.norm)
+                cos = np.minimum(np.maximum(n @ n.T, -1.0), 1.0)    # (np.clip, cheaper)
+                self._crease_cache = float(np.arccos(cos.min()))
         return self._crease_cache
 
     def _members(self) -> np.ndarray:
@@ -512,7 +513,7 @@ class GroundFootholds(FootholdSource):
         known = np.abs(r) <= self.p.facet_tol
         if not known.any() or gain == 0.0:
             return 0.0
-        c = -gain * float(r[known].mean())
+        c = -gain * (float(r[known].sum()) / int(known.sum()))    # (the mean)
         self.pos[2] += c
         self.anchor[:, 2] += c
         return c

@@ -396,9 +396,10 @@ def _lean_away(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
     ``retreat`` away from it: the feet on the ground (and in the air) move toward it in
     the body frame by the same amount; a probing or missing foot keeps its own offset
     (moving it would take it out of its reach)."""
+    fixed = ts.searching | (ts.missing & tp.stop_on_missing)
     target = np.zeros(2)
-    if tp.retreat > 0.0:
-        away = legs & (ts.searching | (ts.missing & tp.stop_on_missing))
+    away = legs & fixed
+    if tp.retreat > 0.0 and away.any():
         for i in np.flatnonzero(away):
             d = neutral_xy[i]
             n = float(np.hypot(d[0], d[1]))
@@ -411,12 +412,12 @@ def _lean_away(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
         target *= tp.retreat
     err = target - ts.shift
     e = float(np.hypot(err[0], err[1]))
-    if e > step_v:
-        err *= step_v / e
-    ts.shift += err
-    fixed = ts.searching | (ts.missing & tp.stop_on_missing)
-    carried = legs & ~fixed
-    ts.offset[carried] += err                         # a rigid move of the body
+    if e > 0.0:                  # (none while nobody probes and the shift is back)
+        if e > step_v:
+            err *= step_v / e
+        ts.shift += err
+        carried = legs & ~fixed
+        ts.offset[carried] += err                     # a rigid move of the body
     # a swinging foot carrying an offset left from a search drifts to the shared one
     free = legs & (swing_u >= 0.0) & ~ts.landed & ~fixed
     if free.any():
