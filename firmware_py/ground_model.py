@@ -235,8 +235,8 @@ class GroundModel:
                     self.rejected += int(stale.sum())
                     self._keep(~stale)
         k = self._facet_for(q)
-        self.pts = np.vstack([self.pts, q[None, :]])
-        self.facet_of = np.append(self.facet_of, k)
+        self.pts = np.concatenate((self.pts, q[None, :]))
+        self.facet_of = np.concatenate((self.facet_of, [k]))
         self.facets[k].take(q)
         self.added += 1
         if len(self.pts) > p.memory:
@@ -253,8 +253,10 @@ class GroundModel:
         its points and ``q``; a new facet if none takes it."""
         tol = self.p.facet_tol
         cand = []
+        x, y, z = q.tolist()
         for k, f in enumerate(self.facets):
-            cand.append((abs(float(q[2] - f.z(q[:2]))), k))
+            a, b, c = f.coef.tolist()
+            cand.append((abs(z - (a + x * b + y * c)), k))      # (Facet.z, in floats)
         w = self.p.prior_weight * _PRIOR_LEVER
         for r, k in sorted(cand):
             f = self.facets[k]
