@@ -186,9 +186,10 @@ def _liftoff(ts: TouchdownState, swing_u: np.ndarray, legs: np.ndarray) -> None:
     begins a new touch-down cycle."""
     swinging = (swing_u >= 0.0) & legs
     new = swinging & ~ts.was_swing
-    ts.landed[new] = ts.searching[new] = ts.missing[new] = ts.opened[new] = False
-    ts.short[new] = False
-    ts.lift[new] = ts.dz[new]
+    if new.any():                                     # (most ticks: none)
+        ts.landed[new] = ts.searching[new] = ts.missing[new] = ts.opened[new] = False
+        ts.short[new] = False
+        ts.lift[new] = ts.dz[new]
     ts.searching[~swinging] = False
     ts.was_swing[:] = swinging
 
