@@ -136,11 +136,13 @@ def compose(ts: TouchdownState, feet: np.ndarray, swing_u: np.ndarray,
     walk (parked, failed) is left as the gait has it.
     """
     out = np.array(feet, float)
-    base = out[:, 2].copy()
-    early = ts.landed & (swing_u >= 0.0)
-    base[early] = nominal_z[early]
-    out[legs, 2] = base[legs] + ts.dz[legs]
-    out[legs, :2] += ts.offset[legs]
+    base = np.where(ts.landed & (swing_u >= 0.0), nominal_z, out[:, 2])   # early: its ground
+    if legs.all():                                    # (all six walk: no masks to apply)
+        out[:, 2] = base + ts.dz
+        out[:, :2] += ts.offset
+    else:
+        out[legs, 2] = base[legs] + ts.dz[legs]
+        out[legs, :2] += ts.offset[legs]
     return out
 
 
@@ -423,10 +425,11 @@ def _lean_away(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
     free = legs & (swing_u >= 0.0) & ~ts.landed & ~fixed
     if free.any():
         d = ts.shift - ts.offset[free]
-        gap = np.hypot(d[:, 0], d[:, 1])
-        far = gap > step_v
-        d[far] *= (step_v / gap[far])[:, None]
-        ts.offset[free] += d
+        if d.any():                                   # (none once they share it)
+            gap = np.hypot(d[:, 0], d[:, 1])
+            far = gap > step_v
+            d[far] *= (step_v / gap[far])[:, None]
+            ts.offset[free] += d
 
 
 def _clip(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
