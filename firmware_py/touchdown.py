@@ -136,11 +136,13 @@ def compose(ts: TouchdownState, feet: np.ndarray, swing_u: np.ndarray,
     walk (parked, failed) is left as the gait has it.
     """
     out = np.array(feet, float)
-    base = out[:, 2].copy()
-    early = ts.landed & (swing_u >= 0.0)
-    base[early] = nominal_z[early]
-    out[legs, 2] = base[legs] + ts.dz[legs]
-    out[legs, :2] += ts.offset[legs]
+    base = np.where(ts.landed & (swing_u >= 0.0), nominal_z, out[:, 2])   # early: its ground
+    if legs.all():                                    # (all six walk: no masks to apply)
+        out[:, 2] = base + ts.dz
+        out[:, :2] += ts.offset
+    else:
+        out[legs, 2] = base[legs] + ts.dz[legs]
+        out[legs, :2] += ts.offset[legs]
     return out
 
 
@@ -186,9 +188,10 @@ def _liftoff(ts: TouchdownState, swing_u: np.ndarray, legs: np.ndarray) -> None:
     begins a new touch-down cycle."""
     swinging = (swing_u >= 0.0) & legs
     new = swinging & ~ts.was_swing
-    ts.landed[new] = ts.searching[new] = ts.missing[new] = ts.opened[new] = False
-    ts.short[new] = False
-    ts.lift[new] = ts.dz[new]
+    if new.any():                                     # (most ticks: none)
+        ts.landed[new] = ts.searching[new] = ts.missing[new] = ts.opened[new] = False
+        ts.short[new] = False
+        ts.lift[new] = ts.dz[new]
     ts.searching[~swinging] = False
     ts.was_swing[:] = swinging
 
@@ -311,7 +314,7 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
     if not stop and rate > 0.0 and (tp.level_to_probe or not ts.searching.any()):
         ahead = (swing_u >= 0.0) & ~ts.landed & ~ts.searching & level_ahead
         _level(tp, ts, neutral_xy, legs, rate * dt, None if expect is None else
-               np.where(ahead, np.clip(expect, -tp.reach, tp.max_rise), ts.dz))
+               np.where(ahead, _clip(expect, -tp.reach, tp.max_rise), ts.dz))
     _lean_away(tp, ts, neutral_xy, legs, swing_u, step_v)
     out = compose(ts, feet, swing_u, nominal_z, legs)
     ts.last[:] = out[:, 2] - nominal_z
@@ -366,7 +369,7 @@ def _level(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
         k = min(1.0, step_max / worst)
         step = k * plane
         step[~legs] = 0.0
-        ts.dz[:] = np.clip(ts.dz - step, -tp.reach, tp.max_rise)
+        ts.dz[:] = _clip(ts.dz - step, -tp.reach, tp.max_rise)
         ts.lift -= step                               # (the same body frame for the swings)
 
 
@@ -396,9 +399,10 @@ def _lean_away(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
     ``retreat`` away from it: the feet on the ground (and in the air) move toward it in
     the body frame by the same amount; a probing or missing foot keeps its own offset
     (moving it would take it out of its reach)."""
+    fixed = ts.searching | (ts.missing & tp.stop_on_missing)
     target = np.zeros(2)
-    if tp.retreat > 0.0:
-        away = legs & (ts.searching | (ts.missing & tp.stop_on_missing))
+    away = legs & fixed
+    if tp.retreat > 0.0 and away.any():
         for i in np.flatnonzero(away):
             d = neutral_xy[i]
             n = float(np.hypot(d[0], d[1]))
@@ -411,18 +415,26 @@ def _lean_away(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
         target *= tp.retreat
     err = target - ts.shift
     e = float(np.hypot(err[0], err[1]))
-    if e > step_v:
-        err *= step_v / e
-    ts.shift += err
-    fixed = ts.searching | (ts.missing & tp.stop_on_missing)
-    carried = legs & ~fixed
-    ts.offset[carried] += err                         # a rigid move of the body
+    if e > 0.0:                  # (none while nobody probes and the shift is back)
+        if e > step_v:
+            err *= step_v / e
+        ts.shift += err
+        carried = legs & ~fixed
+        ts.offset[carried] += err                     # a rigid move of the body
     # a swinging foot carrying an offset left from a search drifts to the shared one
     free = legs & (swing_u >= 0.0) & ~ts.landed & ~fixed
-    for i in np.flatnonzero(free):
-        d = ts.shift - ts.offset[i]
-        e = float(np.hypot(d[0], d[1]))
-        ts.offset[i] += d if e <= step_v else d * (step_v / e)
+    if free.any():
+        d = ts.shift - ts.offset[free]
+        if d.any():                                   # (none once they share it)
+            gap = np.hypot(d[:, 0], d[:, 1])
+            far = gap > step_v
+            d[far] *= (step_v / gap[far])[:, None]
+            ts.offset[free] += d
+
+
+def _clip(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """``np.clip(x, lo, hi)``, the same numbers at a fifth of its cost (numpy < 1.25)."""
+    return np.minimum(np.maximum(x, lo), hi)
 
 
 _PINV: Dict[bytes, np.ndarray] = {}
