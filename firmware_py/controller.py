@@ -242,16 +242,35 @@ def _command(s: ControllerState, command: Optional[Command],
     return cmd.vx, cmd.vy, cmd.yaw_rate, False
 
 
-def _support(s: ControllerState, up) -> slope.Support:
-    """The support plane (``slope.py``) of last tick's stance feet and body pose; off the
-    feet the body is parallel to it. ``up``: the world's z in the body frame (``R[2]``)."""
+def _support(s: ControllerState, up) -> Tuple[slope.Support, slope.Support]:
+    """The support plane (``slope.py``) of last tick's stance feet and body pose, and the
+    plane of all six footholds (where each foot stands or, swinging, will stand: the
+    traversing rating's, ``slope.across``); off the feet the body is parallel to both.
+    ``up``: the world's z in the body frame (``R[2]``).
+
+    Over a crease the stance tripod's plane (two feet on one face, one on the other)
+    turns sideways by 25-30 deg (the paper's ridge, ridge-30/0): a straight walk read as
+    a walk across. The six footholds are symmetric left and right: their plane keeps
+    the fall line of the roof under the body."""
     if s.mode in (DISARMED, CALIBRATING, STANDING_UP):
-        return slope.support(up, slope.E_Z, 0.0, 0.0)
-    n = slope.E_Z         # the plane gait: every stance foot on the nominal plane
+        level = slope.support(up, slope.E_Z, 0.0, 0.0)
+        return level, level
+    n = n6 = slope.E_Z    # the plane gait: every foot on the nominal plane
     if s.source_dz is not None or s.params.cfg.touchdown.enabled:
-        n = slope.support_normal(footholds.frozen(s, s.gs.feet), s.stance)
-    pose = s.pose
-    return slope.support(up, n, pose.tilt_rx, pose.tilt_ry)
+        feet = footholds.frozen(s, s.gs.feet)
+        n = slope.support_normal(feet, s.stance)
+        ground = np.array(feet, float)
+        swing = ~s.stance
+        if swing.any():          # a swinging foot's ground: its offsets, not the lift
+            z = s.gp.neutral[:, 2].copy()
+            if s.params.cfg.touchdown.enabled:
+                z += s.td.dz
+            if s.source_dz is not None:
+                z += s.source_dz
+            ground[swing, 2] = z[swing]
+        n6 = slope.support_normal(ground, s.gp.walking_legs)
+    rx, ry = s.pose.tilt_rx, s.pose.tilt_ry
+    return slope.support(up, n, rx, ry), slope.support(up, n6, rx, ry)
 
 
 def _supervise(s: ControllerState, est: Estimate, sample: Sample,
@@ -260,7 +279,8 @@ def _supervise(s: ControllerState, est: Estimate, sample: Sample,
     command, for the turning and traversing ratings."""
     mode = s.mode
     rows = est.rotation.tolist()
-    sup = s.support = _support(s, rows[2])
+    sup, footplane = _support(s, rows[2])
+    s.support = sup
     on_feet = mode in ON_FEET
     slid = False
     if on_feet and est.valid:
@@ -275,7 +295,9 @@ def _supervise(s: ControllerState, est: Estimate, sample: Sample,
     # positional, in the field order of Observation (cheaper than keywords, every tick):
     # imu_ok, bus_ok, attitude_valid, pitch, roll, support_tilt, slope, sliding, slip,
     # on_feet, margin, ik_ok, voltage, command_expired, failed_leg, turning, across
-    across = slope.across(sup, vx, vy) if vx != 0.0 or vy != 0.0 else 0.0
+    across = 0.0
+    if vx != 0.0 or vy != 0.0:   # the sine of the roof's slope across the walking direction
+        across = math.sin(footplane.pitch) * slope.across(footplane, vx, vy)
     obs = supervisor.Observation(
         est.imu_ok, sample.bus_ok, est.valid, est.pitch, est.roll, sup.tilt, sup.pitch, slid,
         s.slip.dist, on_feet, s.margin, s.ik_ok, sample.voltage,

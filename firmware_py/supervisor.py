@@ -28,7 +28,8 @@ Faults (name: trigger -> action, latched?)
     slope_turn    a turn commanded on a roof pitch > rated_turn_pitch -> no turning (the
                   controller drops the commanded yaw rate; heading hold stays)
     slope_across  a walk commanded across a roof whose slope across the walking direction
-                  (asin(sin(pitch) * Observation.across)) > rated_across_pitch -> the
+                  (Observation.across, the sine, from the plane of the six footholds) >
+                  rated_across_pitch (and the filtered roof pitch beyond it too) -> the
                   walk is refused (the robot stands; up and down the roof go on); both
                   clear with the command. Both from the envelope: turning and walking across a steeper
                   roof slide the robot down it (docs/results.md "Envelope")
@@ -104,7 +105,7 @@ class Observation(NamedTuple):
     command_expired: bool = False       # a moving command has expired
     failed_leg: int = -1
     turning: bool = False               # the command turns (a yaw rate)
-    across: float = 0.0                 # how much the command crosses the fall line (slope.py)
+    across: float = 0.0                 # sine of the roof's slope across the commanded walk
 
 
 class Decision(NamedTuple):
@@ -201,9 +202,9 @@ def _tilt(p: SupervisorConfig, s: SupervisorState, obs: Observation,
     turn, cross = s.refusing
     t_lim, a_lim = p.rated_turn_pitch, p.rated_across_pitch
     turn = obs.turning and (steep > t_lim or turn and roof > t_lim - RATING_HYSTERESIS)
-    k = obs.across
-    cross = k > 0.0 and (math.sin(steep) * k > math.sin(a_lim) or
-                         cross and math.sin(roof) * k > math.sin(a_lim - RATING_HYSTERESIS))
+    k = obs.across                        # (the footholds' plane: slope.across)
+    cross = k > 0.0 and roof > a_lim and (k > math.sin(a_lim) or
+                                          cross and k > math.sin(a_lim - RATING_HYSTERESIS))
     s.refusing = (turn, cross)
     if turn:
         transient.append("slope_turn")

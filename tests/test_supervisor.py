@@ -108,7 +108,7 @@ def test_turning_and_traversing_have_their_own_lower_ratings():
     no stop."""
     assert P.rated_turn_pitch < P.rated_across_pitch < P.rated_pitch
     below = math.radians(0.5)
-    both = OK._replace(turning=True, across=1.0)
+    both = OK._replace(turning=True, across=1.0)       # (along the contour of a steep roof)
     s, d = feed(both._replace(slope=P.rated_turn_pitch - below), 2)
     assert d.faults == ()
     s, d = feed(both._replace(slope=P.rated_turn_pitch + below), 2, s)
@@ -131,11 +131,14 @@ def test_turning_and_traversing_have_their_own_lower_ratings():
     s, d = feed(both._replace(slope=P.rated_turn_pitch - below, turning=False), 1, s)
     s, d = feed(both._replace(slope=P.rated_turn_pitch - below), 1, s)
     assert "slope_turn" not in d.faults                 # a new command: judged afresh
-    # diagonally: the slope across the walk is sin(45 deg) of the pitch
-    diag = OK._replace(across=math.sqrt(0.5))
-    s, d = feed(diag._replace(slope=P.rated_across_pitch * 1.3), 1)
+    # diagonally: the slope across the walk is sin(45 deg) of the pitch (the controller
+    # gives the sine of the slope across the walk, Observation.across)
+
+    def diagonal(pitch):
+        return OK._replace(slope=pitch, across=math.sin(pitch) * math.sqrt(0.5))
+    s, d = feed(diagonal(P.rated_across_pitch * 1.3), 1)
     assert d.faults == ()
-    s, d = feed(diag._replace(slope=P.rated_across_pitch * 1.5), 1, s)
+    s, d = feed(diagonal(P.rated_across_pitch * 1.5), 1, s)
     assert d.faults == ("slope_across",)
 
 
