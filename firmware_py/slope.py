@@ -141,9 +141,9 @@ def across(sup: Support, vx: float, vy: float) -> float:
     ``asin(sin(pitch) * across)``: beyond ``supervisor.rated_across_pitch_deg`` such a walk
     is refused (fault ``slope_across``) -- along the contour and diagonally the robot
     slides down the roof (50 mm or more per metre in the envelope, docs/results.md
-    "Envelope"), straight up and down it does not. Near a crease the plane through
-    three stance feet on two faces turns sideways (25 deg walking up to the paper's
-    ridge) but is nearly level there, so the slope across the walk stays small."""
+    "Envelope"), straight up and down it does not. The controller gives it the plane of
+    the six footholds, not the stance tripod's (which turns sideways over a crease:
+    ``controller._support``)."""
     dx, dy = sup.downhill
     v = math.hypot(vx, vy)
     if v <= 0.0:

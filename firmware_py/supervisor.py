@@ -30,9 +30,10 @@ Faults (name: trigger -> action, latched?)
     slope_across  a walk commanded across a roof whose slope across the walking direction
                   (Observation.across, the sine, from the plane of the six footholds) >
                   rated_across_pitch (and the filtered roof pitch beyond it too) -> the
-                  walk is refused (the robot stands; up and down the roof go on); both
-                  clear with the command. Both from the envelope: turning and walking across a steeper
-                  roof slide the robot down it (docs/results.md "Envelope")
+                  walk is refused (the robot stands; up and down the roof go on).
+                  Both clear with the command; both ratings come from the envelope:
+                  turning and walking across a steeper roof slide the robot down it
+                  (docs/results.md "Envelope")
     slip          the body slides down the roof (slip.py: IMU against the gait's
                   twist, residual downhill travel > slip_distance(_still)) -> HOLD, latched
     margin        stability margin < margin_min, N ticks    -> HOLD,   latched
@@ -192,12 +193,12 @@ def _tilt(p: SupervisorConfig, s: SupervisorState, obs: Observation,
     roof = _roof_pitch(p, s, obs)
     if roof > p.rated_pitch:
         transient.append("slope")
-    # the turning and traversing ratings need the support plane steep now as well: over a
-    # crest the filtered pitch still reads the face behind while the plane through feet on
-    # both faces is near level and turns sideways
-    # both faults hold while their command stands and the filtered pitch is within
-    # RATING_HYSTERESIS of the rating (near the rating the noise would let the robot turn
-    # in bursts: 25 mm of slide in a full turn refused on 1/12)
+    # The turning rating needs the support plane steep now as well (over a crest the
+    # filtered pitch still reads the face behind); the traversing one the filtered pitch
+    # and the slope across the walk (the six footholds' plane, from the controller). Once
+    # on, each holds while its command stands and within RATING_HYSTERESIS below its
+    # rating (near the rating the noise let a refused turn on 1/12 go on in bursts: 25 mm
+    # of slide in one full turn).
     steep = min(roof, obs.slope)
     turn, cross = s.refusing
     t_lim, a_lim = p.rated_turn_pitch, p.rated_across_pitch
