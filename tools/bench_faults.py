@@ -775,8 +775,11 @@ def _kill9(code: str, path: str, seconds: float) -> None:
 
 @scenario("kill9_during_calibration_save", "service", "old or new complete file")
 def _kill_cal(cfg, tmp):
-    from hexapod.drivers.calibration import load_calibration
+    from hexapod.drivers.calibration import Calibration, load_calibration, save_calibration
     path = os.path.join(tmp, "kill-cal.yaml")
+    # the old complete file: on a loaded machine the saver may be killed before its first
+    # save (its imports took over 0.6 s once), and a missing file read as "corrupt"
+    save_calibration(path, Calibration(servo_offsets={i: 0 for i in range(1, 19)}))
     t0 = time.monotonic()
     ok = True
     for k in range(5):
