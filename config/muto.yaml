@@ -158,6 +158,10 @@ gait:
                           # stretch their cycle (servo speed ~400 deg/s)
   heading_hold_gain: 1.0  # 1/s: hold the heading (estimated yaw) while walking straight
                           # with no yaw rate commanded; 0 = off
+  stop_in_place_pitch_deg: 10  # on a roof steeper than this (the support plane) a stop
+                          # lifts no foot again: the swinging feet land and the body stops
+                          # on six feet where they are, not on the neutral footholds (each
+                          # extra step slips: 15 mm down a 7/12 roof for a stop from a walk)
 
 posture:
   controller: fuzzy       # fuzzy | baseline (fixed-gain PD) | off

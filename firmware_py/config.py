@@ -255,6 +255,8 @@ class GaitConfig:
     stance_height: float = setting("stance_height_mm", Num(lo=0, hi=500), 0.0, scale=MM)
     min_swing_time: float = setting("min_swing_time_s", Num(lo=0, hi=10), 0.3)
     heading_hold_gain: float = setting("heading_hold_gain", Num(lo=0, hi=100), 1.0)  # 1/s
+    stop_in_place_pitch: float = setting("stop_in_place_pitch_deg", Num(lo=0, hi=90), 10.0,
+                                         scale=DEG)   # roof pitch: stops set the feet down
 
 
 @dataclass(frozen=True)

@@ -97,7 +97,7 @@ def gait_step(s: "ControllerState", vx: float, vy: float, wz: float,
     Heights that are not a finite (6,) array are not used (the last good ones stay)
     and latch the fault ``footholds`` (HOLD): a broken source never reaches the IK.
     """
-    feet, stance = gait.step(s.gp, s.gs, vx, vy, wz, dt)
+    feet, stance = gait.step(s.gp, s.gs, vx, vy, wz, dt, stop_in_place(s))
     src = s.footholds
     if src is PLANE or src.expects:     # (an expecting source needs touch-down: ``walk``)
         return feet, stance
@@ -115,6 +115,13 @@ def gait_step(s: "ControllerState", vx: float, vy: float, wz: float,
     legs = s.gp.walking_legs                   # (a parked, failed foot hangs from the body)
     out[legs, 2] += dz[legs]
     return out, stance
+
+
+def stop_in_place(s: "ControllerState") -> bool:
+    """Stops set the feet down where they are (``gait.step(in_place=True)``): the support
+    plane of this tick (``controller._support``) is steeper than
+    ``gait.stop_in_place_pitch_deg``."""
+    return s.support.pitch > s.params.cfg.gait.stop_in_place_pitch
 
 
 def frozen(s: "ControllerState", feet: np.ndarray) -> np.ndarray:
@@ -232,7 +239,8 @@ def walk(s: "ControllerState", vx: float, vy: float, wz: float, contacts: Option
         feet, stance = gait_step(s, vx, vy, wz, 0.0 if hold else dt)
         return touchdown_place(s, feet, stance, contacts, dt)
     k = _crease_speed(s, src)
-    feet, stance = gait.step(s.gp, s.gs, k * vx, k * vy, k * wz, 0.0 if hold else dt)
+    feet, stance = gait.step(s.gp, s.gs, k * vx, k * vy, k * wz, 0.0 if hold else dt,
+                             stop_in_place(s))
     q = _query(s, feet, stance, dt, rotation)
     expect = src.heights(q)
     if expect is not None:

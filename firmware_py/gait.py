@@ -340,8 +340,17 @@ def _ramp(cur: float, target: float, step: float) -> float:
 
 
 def step(gp: GaitParams, gs: GaitState, vx_cmd: float, vy_cmd: float, wz_cmd: float,
-         dt: float) -> Tuple[np.ndarray, np.ndarray]:
+         dt: float, in_place: bool = False) -> Tuple[np.ndarray, np.ndarray]:
     """Advance the gait by ``dt``; returns (feet (6, 3) nominal body frame, stance mask (6,)).
+
+    Stopping (a zero command), the feet normally go home: the twist ramps down and every
+    leg steps once more onto its neutral foothold. ``in_place`` (a steep roof:
+    ``gait.stop_in_place_pitch_deg``, ``footholds.stop_in_place``): no leg lifts again
+    once the command is zero; the feet that swing land, and the tick after which no foot
+    is in the air the body stops where it stands (the twist is set to zero: six feet
+    down, the targets simply stop changing). Every extra step on a steep roof lets the
+    stance tripod slip (15 mm down a 7/12 roof for a stop from 0.05 m/s up it); the
+    feet stay off their neutral footholds by up to half a stride.
 
     ``gs`` is updated in place; the returned arrays are fresh (the caller may keep
     them). Plain-float arithmetic per leg (a few numpy calls per tick in total); a
@@ -388,7 +397,7 @@ def step(gp: GaitParams, gs: GaitState, vx_cmd: float, vy_cmd: float, wz_cmd: fl
         if lam < sw:                                   # swing window
             tau = _swing_window(i, f, swing, skip, lam, dlam, sw, dt, n[i], vx, vy, wz, t_st)
         elif lam + dlam >= 1.0 - _EPS:                 # stance window ends this tick
-            if target_zero and not moving and _near(f, n[i], tol):
+            if target_zero and (in_place or (not moving and _near(f, n[i], tol))):
                 skip[i] = True                         # stopping: already home, stay down
                 tau = dt
             else:
@@ -426,7 +435,10 @@ def step(gp: GaitParams, gs: GaitState, vx_cmd: float, vy_cmd: float, wz_cmd: fl
     gs.skip[:] = skip
     gs.p0[:] = p0
 
-    if target_zero and not moving and not any(swing) and _home(gp, feet):
+    if in_place and target_zero and not any(swing):
+        gs.vx = gs.vy = gs.wz = 0.0                    # six feet down: stop here
+        moving = False
+    if target_zero and not moving and not any(swing) and (in_place or _home(gp, feet)):
         gs.active = False
         gs.skip[:] = False
     return gs.feet.copy(), stance_mask(gp, gs)

@@ -10,13 +10,13 @@ from hexapod.firmware_py import bezier, gait, kinematics, stability
 DT = 0.01
 
 
-def run(gp, cmd, ticks, stop_after=None, dt=DT):
+def run(gp, cmd, ticks, stop_after=None, dt=DT, in_place=False):
     """Step the gait; returns per-tick feet (T, 6, 3), stance (T, 6), swing flags, twists."""
     gs = gait.init_gait(gp)
     feet, stance, p0, tw = [], [], [], []
     for k in range(ticks):
         c = cmd if stop_after is None or k < stop_after else (0.0, 0.0, 0.0)
-        f, st = gait.step(gp, gs, *c, dt)
+        f, st = gait.step(gp, gs, *c, dt, in_place=in_place)
         feet.append(f.copy())
         stance.append(st.copy())
         p0.append(gs.p0.copy())
@@ -153,6 +153,29 @@ def test_stop_returns_feet_to_neutral_before_standing(tripod):
     # and just before, some foot was not yet home or in the air (it did work to get there)
     assert not stance[k_stop - 41:k_stop].all() or \
         np.abs(feet[k_stop - 41, :, :2] - tripod.neutral[:, :2]).max() > tripod.stop_tolerance
+
+
+@pytest.mark.parametrize("kind", ["tripod", "ripple", "wave"])
+def test_a_stop_in_place_lifts_no_foot_and_ends_when_the_swinging_feet_land(robot, kind):
+    """``in_place`` (a steep roof): once the command is zero no leg lifts again; the
+    swings under way end, and then the gait stops on six feet where they are."""
+    gp = gait.GaitParams.from_config(robot, kind=kind)
+    stop = 437                                  # mid-swing of some leg, at full speed
+    feet, stance, _, tw, gs = run(gp, (0.0, 0.08, 0.0), 700, stop_after=stop, in_place=True)
+    swing = ~stance
+    assert swing[stop - 1].any()
+    lifts = swing[1:] & ~swing[:-1]             # a foot leaves the ground
+    assert not lifts[stop - 1:].any()
+    landed = stop + np.flatnonzero(~swing[stop:].any(axis=1))[0]   # all six down
+    assert landed - stop <= gp.t_swing / DT + 1
+    active = tw[:, 3].astype(bool)
+    assert not active[landed:].any() and active[landed - 1]
+    assert (tw[landed:, :3] == 0.0).all()
+    assert np.abs(np.diff(feet[landed:], axis=0)).max() == 0.0          # and stays there
+    # not on the neutral footholds: the stop did not take the steps home
+    assert np.abs(feet[-1, :, :2] - gp.neutral[:, :2]).max() > gp.stop_tolerance
+    step = np.abs(np.diff(feet, axis=0)).max(axis=(1, 2))
+    assert step[stop - 1:].max() <= step[:stop - 1].max() + 1e-12      # no jump at the stop
 
 
 def test_feet_never_jump(tripod):

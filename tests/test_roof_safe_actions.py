@@ -132,3 +132,16 @@ def test_a_turn_or_a_walk_across_a_roof_beyond_their_rating_is_refused(robot, co
     assert float(np.linalg.norm(moved)) < 0.005, moved
     turned = (sim.truth.body_angles()[2] - seen["yaw0"] + math.pi) % (2 * math.pi) - math.pi
     assert abs(math.degrees(turned)) < 1.0, math.degrees(turned)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("action", ["walk_hold", "walk_sit"])
+def test_a_stop_from_a_walk_up_a_7_12_roof_does_not_slide_it_back(robot, action):
+    """Walking up 7/12 at 0.05 m/s, a HOLD (forced ``margin``) or the operator's sit: the
+    swinging feet land and no foot lifts again (``gait.stop_in_place_pitch_deg``). With
+    the steps home it slid 15-21 mm back down the roof (seeds 0-2), now <= 5.3 mm."""
+    from hexapod.tools import roof_safety
+    res = roof_safety.run_action(robot, "pitch-7/12", action, seed=0, t_after=3.0)
+    assert res["stood_up"] and not res["fell"]
+    assert res["states"][-1] == ("ready" if action == "walk_hold" else "sitting")
+    assert res["body_downhill_max_mm"] < 5.0, res

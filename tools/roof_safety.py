@@ -1,6 +1,6 @@
 """Issue 11 measurements: the safe actions on a roof, and slip detection (JSON).
 
-    python -m hexapod.tools.roof_safety actions [--terrain pitch-7/12 ...] [--json]
+    python -m hexapod.tools.roof_safety actions [--terrain pitch-7/12 ...] [--seeds 0 1 2] [--json]
     python -m hexapod.tools.roof_safety slip [--seeds 0 1 2] [--json]
 
 ``actions``: the robot stands (or walks up at 0.05 m/s, ``walk_*``) on a roof; 3 s
@@ -65,13 +65,13 @@ def run_action(cfg, terrain: str, action: str, seed: int = 0, t_force: float = 3
         return Command(vy=0.05) if action.startswith("walk_") else Command()
     loop.run(sim.hal, cfg, source, t_force + t_after, on_tick=on_tick)
     if "p" not in st:
-        return {"terrain": terrain, "action": action, "stood_up": False}
+        return {"terrain": terrain, "action": action, "seed": seed, "stood_up": False}
     while sim.hal.clock.now() - st["t0"] < t_force + t_after:    # disarmed: the physics goes on
         sim.step_seconds(0.1)
         st["down"] = max(st["down"], -float((sim.truth.body_position() - st["p"]) @ up))
     moved = np.linalg.norm(sim.truth.foot_positions() - st["f"], axis=1)
     order = [x for i, x in enumerate(st["states"]) if i == 0 or st["states"][i - 1] != x]
-    return {"terrain": terrain, "action": action, "stood_up": True,
+    return {"terrain": terrain, "action": action, "seed": seed, "stood_up": True,
             "body_downhill_max_mm": round(st["down"] * 1e3, 1),
             "feet_moved_max_mm": round(float(moved.max()) * 1e3, 1),
             "states": order, "faults": list(st.get("faults", ())),
@@ -152,7 +152,8 @@ def _main(argv: Optional[List[str]] = None) -> int:
     if a.what == "actions":
         for t in a.terrain:
             for act in a.actions:
-                rows.append(run_action(cfg, t, act))
+                for seed in a.seeds:
+                    rows.append(run_action(cfg, t, act, seed=seed))
                 if not a.json:
                     print(json.dumps(rows[-1]), flush=True)
     else:
