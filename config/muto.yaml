@@ -281,6 +281,8 @@ touchdown:
   range_margin_mm: 5      # with the ground model the levelling sets the body height so
                           # the offsets left (a crease under the body) stay this far
                           # inside -reach..max_rise
+  limit_wait_s: 0.2       # a searching foot with no travel left (its leg and the body at
+                          # their limits) waits this long for a contact before it is missing
   on_missing: stop        # stop | continue: walk on with a foot that found no ground
   fault_ticks: 5          # contact reads failing this many ticks in a row: fault "contacts"
 

@@ -299,6 +299,7 @@ class TouchdownConfig:
                                     build=lambda v: v == "stop")
     level_to_probe: bool = setting("level_to_probe", Bool(), False)
     range_margin: float = setting("range_margin_mm", Num(lo=0, hi=50), 5.0, scale=MM)
+    limit_wait: float = setting("limit_wait_s", Num(lo=0, hi=1), 0.2)
     fault_ticks: int = setting("fault_ticks", Int(lo=1, hi=100000), 5)
 
 

@@ -27,7 +27,7 @@ the foot last found it.
   wherever the controller's IK says no (``reach_ok``) -- the body is lowered
   instead: a pure translation of the feet on the ground, never a tilt toward
   the probing foot, which over an edge would tip the robot after it. A foot ``max_depth`` below the feet on the ground without contact (or
-  with no leg travel left to lower the body) is ``missing`` (a roof edge, a
+  with no leg travel left to lower the body, for ``limit_wait``) is ``missing`` (a roof edge, a
   hole): it is no support, the gait stays frozen (every other foot down: no
   further lift-off that could leave fewer than three feet on the roof) and
   the controller
@@ -100,7 +100,8 @@ class TouchdownState:
     """Per-foot offsets and flags (one per controller, updated in place)."""
 
     __slots__ = ("dz", "offset", "shift", "landed", "searching", "missing", "was_swing",
-                 "opened", "stuck", "last", "search_t", "bad_reads", "lift", "short", "expect")
+                 "opened", "stuck", "last", "search_t", "bad_reads", "lift", "short", "expect",
+                 "limit_t")
 
     def __init__(self) -> None:
         self.dz = np.zeros(6)                   # m, ground under each foot vs nominal plane
@@ -118,6 +119,7 @@ class TouchdownState:
         self.lift = np.zeros(6)                 # m, dz of each foot at its last lift-off
         self.short = np.zeros(6, bool)          # the ground model puts its ground beyond reach
         self.expect = np.full(6, np.nan)        # m, the foothold source's last expectation
+        self.limit_t = np.zeros(6)              # s, a searching foot at the end of its travel
 
     def copy(self) -> "TouchdownState":
         c = TouchdownState()
@@ -179,7 +181,7 @@ def plan(tp: TouchdownConfig, ts: TouchdownState, swing_u: np.ndarray, du: float
                 ts.short[i] = True
                 continue
             ts.searching[i] = True
-            ts.search_t[i] = 0.0
+            ts.search_t[i] = ts.limit_t[i] = 0.0
     return bool(ts.searching.any())
 
 
@@ -460,7 +462,7 @@ def _search(tp: TouchdownConfig, ts: TouchdownState, i: int, legs: np.ndarray,
     the stance plane, or ``reach_ok`` says no) the body is lowered instead (all feet on
     the ground shorten their legs: a pure translation, never a tilt toward the foot);
     deeper than ``max_depth`` below the feet on the ground, or with no body travel
-    left, the foot is ``missing``."""
+    left for ``limit_wait`` s, the foot is ``missing``."""
     dz = ts.dz
     ground = legs & ~ts.searching & ~ts.missing & ((swing_u < 0.0) | ts.landed)
     want = max(dz[i] - step_v, -tp.reach)
@@ -474,9 +476,16 @@ def _search(tp: TouchdownConfig, ts: TouchdownState, i: int, legs: np.ndarray,
         if ground.any() and float(dz[ground].max()) + lower <= tp.max_rise:
             dz[ground] += lower                       # ... the body does: it goes down
         else:
-            ts.searching[i] = False                   # no travel left: nothing within reach
-            ts.missing[i] = True
+            # no travel left: nothing within reach -- once the foot has waited there
+            # ``limit_wait`` (the robot still, the gait paused): the last millimetre
+            # often comes as the body settles onto the feet that just went down (the
+            # front foot over the crest of ridge-0/-30 touched 20 ms after its stop)
+            ts.limit_t[i] += step_v / tp.search_speed
+            if ts.limit_t[i] >= tp.limit_wait - 1e-9:
+                ts.searching[i] = False
+                ts.missing[i] = True
             return
+    ts.limit_t[i] = 0.0
     ref = float(dz[ground].mean()) if ground.any() else 0.0
     if (foot[2] - nominal_z) + dz[i] - ref <= -tp.max_depth:
         ts.searching[i] = False                       # nothing there: a roof edge, a hole

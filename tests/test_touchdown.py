@@ -164,6 +164,66 @@ def test_no_ground_stops_the_walk_with_every_other_foot_down(gp):
     assert away == pytest.approx(tp.retreat, rel=1e-6)
 
 
+class LimitedWorld(World):
+    """``World`` where foot 0's leg cannot go below ``floor`` (the controller's IK says no)
+    and ``touch_at`` (tick) closes its contact whatever its height (the body settling)."""
+
+    def __init__(self, gp, tp, ground, floor, touch_at=None):
+        super().__init__(gp, tp, ground)
+        self.floor, self.touch_at, self.k = floor, touch_at, 0
+
+    def tick(self):
+        gp, ts = self.gp, self.ts
+        u = gait.swing_progress(gp, self.gs)
+        hold = touchdown.plan(self.tp, ts, u, DT / gp.t_swing, self.legs, self.contacts)
+        feet, _ = gait.step(gp, self.gs, 0.0, self.vy, 0.0, 0.0 if hold else DT)
+        u = gait.swing_progress(gp, self.gs)
+        nz = gp.neutral[:, 2]
+        self.out, support = touchdown.update(
+            self.tp, ts, feet, u, nz, gp.neutral[:, :2], self.legs, self.contacts, DT,
+            reach_ok=lambda i, f: i != 0 or f[2] >= nz[0] + self.floor - 1e-12)
+        self.contacts = self.out[:, 2] <= nz + self.ground + 1e-4
+        self.k += 1
+        if self.touch_at is not None and self.k >= self.touch_at:
+            self.contacts[0] = True
+        self.log.append(dict(hold=hold, searching=ts.searching[0], missing=ts.missing[0],
+                             dz=ts.dz.copy()))
+        return self.log[-1]
+
+
+def _limit_ticks(log):
+    """Ticks foot 0 searched at the end of its travel (dz no longer changing)."""
+    at = [k for k in range(1, len(log)) if log[k]["searching"]
+          and log[k]["dz"][0] == log[k - 1]["dz"][0]]
+    return at
+
+
+def test_a_foot_out_of_travel_waits_for_contact_before_it_is_missing(gp):
+    """No leg travel left (the IK refuses lower, the body at its own limit): the foot
+    waits ``limit_wait`` with the gait paused, then it is missing (``foothold``)."""
+    tp = params(max_rise=0.5 * MM, limit_wait=0.2)
+    ground = np.zeros(6)
+    ground[0] = -1.0                                   # no ground
+    w = LimitedWorld(gp, tp, ground, floor=-10 * MM).run(400)
+    assert w.ts.missing[0]
+    waited = _limit_ticks(w.log)
+    assert len(waited) == pytest.approx(tp.limit_wait / DT, abs=1.5)
+    assert all(w.log[k]["hold"] for k in waited)       # the gait paused meanwhile
+    assert w.ts.dz[0] == pytest.approx(-10 * MM, abs=3 * MM)   # (the floor is of the swing end)
+
+
+def test_a_contact_while_a_foot_waits_at_its_limit_is_a_touch_down(gp):
+    tp = params(max_rise=0.5 * MM, limit_wait=0.2)
+    ground = np.zeros(6)
+    ground[0] = -1.0
+    probe = LimitedWorld(gp, tp, ground, floor=-10 * MM).run(400)
+    first = _limit_ticks(probe.log)[0]                 # the tick its travel ran out
+    w = LimitedWorld(gp, tp, ground, floor=-10 * MM, touch_at=first + 10).run(400)
+    assert not w.ts.missing.any()                      # landed at the limit: no stop
+    assert w.ts.dz[0] == pytest.approx(-10 * MM, abs=3 * MM)   # (the floor is of the swing end)
+    assert not w.log[-1]["hold"]
+
+
 def test_on_missing_continue_walks_on(gp):
     ground = np.zeros(6)
     ground[0] = -1.0
