@@ -208,10 +208,13 @@ def _read_back(s, k):
     return np.array(s.q_cmd) if k % 25 == 0 else None
 
 
-def _scripted_run(cfg, ticks, tilt_from=1000, tilt_to=1700, battery_lost=1800, tilt_deg=33.0):
+def _scripted_run(cfg, ticks, tilt_from=1000, tilt_to=1700, battery_lost=1800, tilt_deg=33.0,
+                  foot_lost_from=None):
     """Arm, walk, a 33 deg tilt (a roof pitch beyond the rating), a foot that lands early
     (ground higher), a lost battery reading, a failed leg: every branch that reads a
-    setting. ``tilt_deg`` 50: a support plane no roof has (sit down, in place)."""
+    setting. ``tilt_deg`` 50: a support plane no roof has (sit down, in place).
+    ``foot_lost_from``: from this tick foot 0 never touches (a search to the end of the
+    leg's and the body's travel)."""
     import math
     from hexapod.firmware_py import controller as ctl, gait
     from hexapod.firmware_py.commands import Command
@@ -223,6 +226,8 @@ def _scripted_run(cfg, ticks, tilt_from=1000, tilt_to=1700, battery_lost=1800, t
         th = math.radians(tilt_deg) if tilt_from < k < tilt_to else 0.0
         u = gait.swing_progress(s.gp, s.gs)
         contacts = (u < 0) | (u > 0.7)            # swing feet touch down early
+        if foot_lost_from is not None and k >= foot_lost_from:
+            contacts[0] = False
         smp = ctl.Sample(t=t, imu=ImuSample(t=t, accel=np.array([0.0, g * math.sin(th),
                                                                  g * math.cos(th)]),
                                             gyro=np.zeros(3), mag=np.array([0.0, 20.0, -40.0])),
@@ -249,6 +254,9 @@ def test_every_controller_setting_is_read_when_the_controller_runs():
     for cfg in arms:
         _scripted_run(_recording(cfg, log), 2600)
     _scripted_run(_recording(base, log), 1400, tilt_deg=50.0)
+    # no ground under foot 0, deeper than the leg and the body can go (max_depth beyond)
+    _scripted_run(_recording(base.with_touchdown(enabled=True, max_depth=0.1), log), 1000,
+                  foot_lost_from=600)
     hc = loop.HalController(fake_hal(initial=np.zeros((6, 3))), _recording(base, log),
                             lambda t: None)
     hc.tick(0.0, 0.01)
