@@ -319,9 +319,10 @@ ground_model:
                           # 40). The paper's ridge is a 30 deg change, its valley 45 deg:
                           # beyond this rating (it is not crossed yet, docs/results.md)
   crease_slow_deg: 15     # while a crease of this much or more is known ...
-  crease_speed: 0.7       # ... walk at this fraction of the commanded speed: a shorter
-                          # stride spans less height under the body (the legs' range is
-                          # the limit at a crest; docs/results.md "The ground model")
+  crease_speed: 1.0       # ... walk at this fraction of the commanded speed: a shorter
+                          # stride spans less height under the body. 0.7 until the touch-down
+                          # wait (limit_wait_s): since then it buys no crossing and costs
+                          # 1.5-1.8 s on the ridges (docs/results.md "The ground model")
   rise_until: 0.4         # a swing to higher ground is there by this fraction of the swing
   drop_from: 0.5          # a swing to lower ground goes down only from this fraction on (it
                           # clears the crest it steps over)

@@ -321,7 +321,7 @@ class GroundModelConfig:
     level_ahead: bool = setting("level_ahead", Bool(), True)
     max_crease: float = setting("max_crease_deg", Num(gt=0, hi=90), 40.0, scale=DEG)
     crease_slow: float = setting("crease_slow_deg", Num(gt=0, hi=90), 15.0, scale=DEG)
-    crease_speed: float = setting("crease_speed", Num(gt=0, hi=1), 0.7)
+    crease_speed: float = setting("crease_speed", Num(gt=0, hi=1), 1.0)
     ahead_margin: float = setting("ahead_margin_mm", Num(lo=0, hi=300), 50.0, scale=MM)
     rise_until: float = setting("rise_until", Num(lo=0, hi=1), 0.4)
     drop_from: float = setting("drop_from", Num(lo=0, lt=1), 0.5)

@@ -313,6 +313,7 @@ def test_a_crease_sharper_than_the_limit_stops_the_walk(cfg):
 
 def test_the_walk_slows_down_while_a_crease_is_known(cfg):
     from hexapod.firmware_py import controller, footholds
+    cfg = cfg.with_ground_model(crease_speed=0.7)     # (the default, 1.0, does not slow)
     s = controller.init_controller(cfg)
     rng = np.random.default_rng(7)
     roof = _crease(15.0, -15.0)                       # the paper's ridge: a 30 deg change
@@ -320,7 +321,7 @@ def test_the_walk_slows_down_while_a_crease_is_known(cfg):
     s.footholds.model.add(_touchdowns(rng, 6, 0.3, 0.47, roof))
     assert footholds._crease_speed(s, s.footholds) == 1.0
     s.footholds.model.add(_touchdowns(rng, 8, 0.53, 0.7, roof))
-    assert footholds._crease_speed(s, s.footholds) == cfg.ground_model.crease_speed
+    assert footholds._crease_speed(s, s.footholds) == 0.7
 
 
 def test_an_expecting_source_never_adds_its_heights_to_the_feet(cfg):
