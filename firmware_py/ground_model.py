@@ -167,7 +167,7 @@ class GroundModel:
     """Facets of felt ground, in a world-fixed frame (see the module docstring)."""
 
     __slots__ = ("p", "pts", "facet_of", "facets", "added", "rejected", "_shape_cache",
-                 "_member_cache", "_crease_cache")
+                 "_member_cache", "_crease_cache", "_query_cache")
 
     def __init__(self, p: GroundModelConfig):
         self.p = p
@@ -179,13 +179,16 @@ class GroundModel:
         self._shape_cache: Optional[np.ndarray] = None
         self._member_cache: Optional[np.ndarray] = None
         self._crease_cache: Optional[float] = None
+        # the facets' planes and their points in facet order, for ``height`` (cached with
+        # the shapes: until the model changes)
+        self._query_cache: Optional[tuple] = None
 
     def copy(self) -> "GroundModel":
         c = GroundModel(self.p)
         c.pts, c.facet_of = self.pts.copy(), self.facet_of.copy()
         c.facets = [f.copy() for f in self.facets]
         c.added, c.rejected = self.added, self.rejected
-        c._shape_cache = c._member_cache = c._crease_cache = None
+        c._shape_cache = c._member_cache = c._crease_cache = c._query_cache = None
         return c
 
     @property
@@ -285,6 +288,7 @@ class GroundModel:
         lost = set(self.facet_of[~keep].tolist())
         self.pts, self.facet_of = self.pts[keep], self.facet_of[keep]
         self._shape_cache = self._member_cache = self._crease_cache = None
+        self._query_cache = None
         used = sorted(set(self.facet_of.tolist()))
         if len(used) != len(self.facets):
             remap = {k: n for n, k in enumerate(used)}
@@ -309,6 +313,7 @@ class GroundModel:
         """Facet ``k``'s plane from its running sums (``Facet.fit``: ``_fit``'s least
         squares, incrementally)."""
         self._shape_cache = self._member_cache = self._crease_cache = None
+        self._query_cache = None
         f = self.facets[k]
         f.coef = f.fit(self.p.prior_weight * _PRIOR_LEVER)
 
@@ -328,16 +333,44 @@ class GroundModel:
     # ---------------------------------------------------------------- prediction
     def height(self, xy: np.ndarray) -> np.ndarray:
         """(n,) predicted surface height z at the world points ``xy`` (n, 2); NaN where
-        the model is empty."""
+        the model is empty.
+
+        Asked every tick for the swinging feet (a few queries, tens of points): the
+        facets' planes and the points grouped by facet are cached until the model
+        changes (``_queries``), the squared distance of each query to each facet's
+        nearest point is one ``minimum.reduceat`` over the groups, and the choice
+        between the two nearest facets is made per query in plain floats -- the same
+        numbers as the all-arrays form (``_height_arrays``, tests/test_ground_model.py)
+        at a third of its numpy calls."""
         xy = np.atleast_2d(np.asarray(xy, float))
         n = len(xy)
         if self.empty:
             return np.full(n, np.nan)
-        nf = len(self.facets)
+        coef, grouped, starts, shapes = self._queries()
+        z = coef[:, 0] + xy @ coef[:, 1:].T                        # (n, nf)
+        if len(coef) == 1:
+            return z[:, 0]
+        if starts is None:              # (a facet without points: never kept, _keep)
+            return self._height_arrays(xy)
+        dx = xy[:, None, :] - grouped[None, :, :]
+        d2 = (dx * dx).sum(axis=2)                                 # (n, points) squared
+        # squared distance of each query to each facet's nearest point
+        dist = np.minimum.reduceat(d2, starts, axis=1)             # (n, nf)
+        order = np.argsort(dist, axis=1)[:, :2].tolist()
+        band = self.p.blend_band
+        out = []
+        for zi, di, (k1, k2) in zip(z.tolist(), dist.tolist(), order):
+            z1, z2 = zi[k1], zi[k2]
+            shape = shapes[k1][k2] if math.sqrt(di[k2]) - math.sqrt(di[k1]) <= band else 0
+            out.append(min(z1, z2) if shape > 0 else max(z1, z2) if shape < 0 else z1)
+        return np.array(out)
+
+    def _height_arrays(self, xy: np.ndarray) -> np.ndarray:
+        """``height`` of (n, 2) world points for a model with two facets or more, all in
+        arrays (n x facets x points): the definition ``height`` computes faster."""
+        n = len(xy)
         coef = np.array([f.coef for f in self.facets])           # (nf, 3)
         z = coef[:, 0] + xy @ coef[:, 1:].T                        # (n, nf)
-        if nf == 1:
-            return z[:, 0]
         dx = xy[:, None, :] - self.pts[None, :, :2]
         d2 = (dx * dx).sum(axis=2)                                 # (n, points) squared
         # squared distance of each query to each facet's nearest point
@@ -350,6 +383,24 @@ class GroundModel:
         shape = np.where(dist[rows, k2] - dist[rows, k1] <= self.p.blend_band,
                          self._shapes()[k1, k2], 0)
         return np.where(shape > 0, np.minimum(z1, z2), np.where(shape < 0, np.maximum(z1, z2), z1))
+
+    def _queries(self) -> tuple:
+        """What ``height`` needs of the model, cached until it changes: the planes' (nf, 3)
+        coefficients, the points' plan positions grouped by facet
+        and the index where each group starts (None if a facet has no points), and
+        ``_shapes`` as nested lists."""
+        if self._query_cache is None:
+            coef = np.array([f.coef for f in self.facets])       # (nf, 3)
+            grouped, starts, shapes = self.pts[:, :2], None, None
+            if len(coef) > 1:
+                order = np.argsort(self.facet_of, kind="stable")
+                counts = np.bincount(self.facet_of, minlength=len(coef))
+                if counts.min() > 0:
+                    grouped = self.pts[order, :2]
+                    starts = np.r_[0, np.cumsum(counts)[:-1]]
+                shapes = self._shapes().tolist()
+            self._query_cache = (coef, grouped, starts, shapes)
+        return self._query_cache
 
     def crease(self) -> float:
         """rad, the sharpest change of surface direction between two facets (0 for one

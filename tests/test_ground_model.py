@@ -138,6 +138,33 @@ def test_the_incremental_facet_fit_equals_a_fresh_least_squares_fit(cfg, seed):
     shapes = m._shapes()                # all pairs at once: as one pair at a time
     assert [[m._shape(a, b) if a != b else 0 for b in range(len(m.facets))]
             for a in range(len(m.facets))] == shapes.tolist()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_height_query_equals_its_all_arrays_form_as_the_model_changes(cfg, seed):
+    """``GroundModel.height`` (cached planes and point groups, per-query choice in plain
+    floats) gives exactly the numbers of ``_height_arrays`` (the definition, all in
+    arrays) after every change of the model: its cache is dropped whenever the facets
+    or their points change (seeded walks over a ridge with wrong contacts)."""
+    rng = np.random.default_rng(seed)
+    roof = _crease(15.0, -15.0, y_c=0.6)
+    m = ground_model.GroundModel(cfg.ground_model)
+    m.add_plane(_touchdowns(rng, 6, -0.2, 0.2, roof))
+    y, multi = 0.2, 0
+    for _ in range(80):
+        y += rng.uniform(0.0, 0.04)
+        q = _touchdowns(rng, int(rng.integers(1, 4)), y - 0.05, y + 0.05, roof)
+        if rng.random() < 0.1:
+            q[0, 2] += rng.choice([-1.0, 1.0]) * rng.uniform(0.015, 0.04)   # a wrong contact
+        xy = np.c_[rng.uniform(-0.3, 0.3, 6), y + rng.uniform(-0.3, 0.3, 6)]
+        m.height(xy)                    # (fills the cache before the change)
+        m.add(q, near=np.array([0.0, y, 0.0]))
+        got = m.height(xy)
+        if len(m.facets) > 1:
+            multi += 1
+            np.testing.assert_array_equal(got, m._height_arrays(xy))
+        assert m.height(xy[:1]).shape == (1,)
+    assert multi > 10
     c = m.copy()                        # a copy carries its sums
     c.add(_touchdowns(rng, 3, y, y + 0.05, roof))
     _assert_fits_are_fresh_least_squares(c)
