@@ -187,12 +187,12 @@ def _liftoff(ts: TouchdownState, swing_u: np.ndarray, legs: np.ndarray) -> None:
     """Per-foot cycle bookkeeping, every tick on every path: a foot that starts a swing
     begins a new touch-down cycle."""
     swinging = (swing_u >= 0.0) & legs
-    new = swinging & ~ts.was_swing
+    new = swinging > ts.was_swing                     # (swinging & ~was_swing)
     if new.any():                                     # (most ticks: none)
         ts.landed[new] = ts.searching[new] = ts.missing[new] = ts.opened[new] = False
         ts.short[new] = False
         ts.lift[new] = ts.dz[new]
-    ts.searching[~swinging] = False
+    ts.searching &= swinging                          # (searching[~swinging] = False)
     ts.was_swing[:] = swinging
 
 
@@ -266,13 +266,15 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
         ts.last[:] = out[:, 2] - nominal_z
         return out, support_mask(tp, ts, swing_u, legs)
     ts.bad_reads = 0
-    c = np.asarray(contacts, bool)
+    # (the inputs as Python values: the loop reads them per foot)
+    c = np.asarray(contacts, bool).tolist()
+    walking, progress = legs.tolist(), swing_u.tolist()
     dz = ts.dz
     step_v = tp.search_speed * dt
     for i in range(6):
-        if not legs[i]:
+        if not walking[i]:
             continue
-        u = swing_u[i]
+        u = progress[i]
         if u < 0.0:
             # stance: keep the ground it found. A stance foot that reads no contact is
             # NOT lowered after the ground: a foot unloads when the body starts to tip,
@@ -304,7 +306,7 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
             _search(tp, ts, i, legs, swing_u, feet[i], nominal_z[i], step_v, reach_ok)
         elif expect is not None:
             target = min(max(float(expect[i]), -tp.reach), tp.max_rise)
-            want = swing_offset(float(ts.lift[i]), target, float(u), swing_shape[0],
+            want = swing_offset(float(ts.lift[i]), target, u, swing_shape[0],
                                 swing_shape[1])
             step = swing_shape[2] * dt                # an expectation that jumps (the
             dz[i] += min(step, max(-step, want - dz[i]))    # model learnt): no jump
@@ -312,9 +314,8 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
     stop = tp.stop_on_missing and bool(ts.missing.any())
     rate = tp.level_rate if level_rate is None else level_rate
     if not stop and rate > 0.0 and (tp.level_to_probe or not ts.searching.any()):
-        ahead = (swing_u >= 0.0) & ~ts.landed & ~ts.searching & level_ahead
-        _level(tp, ts, neutral_xy, legs, rate * dt, None if expect is None else
-               np.where(ahead, _clip(expect, -tp.reach, tp.max_rise), ts.dz))
+        _level(tp, ts, neutral_xy, legs, rate * dt, _level_ground(tp, ts, swing_u, expect,
+                                                                  level_ahead))
     _lean_away(tp, ts, neutral_xy, legs, swing_u, step_v)
     out = compose(ts, feet, swing_u, nominal_z, legs)
     ts.last[:] = out[:, 2] - nominal_z
@@ -337,11 +338,26 @@ def swing_offset(lift: float, expect: float, u: float, rise_until: float,
 
 
 def _time_searches(tp: TouchdownConfig, ts: TouchdownState, dt: float) -> None:
+    if not ts.searching.any():                        # (most ticks: no search)
+        return
     ts.search_t[ts.searching] += dt
     late = ts.searching & (ts.search_t > max_search_time(tp))
     if late.any():                                    # no answer in time: treat as no ground
         ts.searching[late] = False
         ts.missing[late] = True
+
+
+def _level_ground(tp: TouchdownConfig, ts: TouchdownState, swing_u: np.ndarray,
+                  expect: Optional[np.ndarray], level_ahead: bool) -> Optional[np.ndarray]:
+    """The offsets ``_level`` fits with a ground model (``expect``): ``dz``, and with
+    ``level_ahead`` a swinging foot (not landed, not searching) where it is expected to
+    land; None without one (``dz`` itself)."""
+    if expect is None:
+        return None
+    if not level_ahead:
+        return ts.dz.copy()
+    ahead = (swing_u >= 0.0) & ~ts.landed & ~ts.searching
+    return np.where(ahead, _clip(expect, -tp.reach, tp.max_rise), ts.dz)
 
 
 def _level(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
@@ -357,18 +373,21 @@ def _level(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
         fit &= ~ts.searching
     if fit.sum() < 3:
         return
-    g = ts.dz if ground is None else ground
-    coef = _plane_fit(neutral_xy, fit) @ g[fit]
+    g = (ts.dz if ground is None else ground)[fit]
+    coef = _plane_fit(neutral_xy, fit) @ g
     plane = coef[0] + neutral_xy @ coef[1:]
+    on = plane[fit]
     if ground is not None:
         # the ground ahead is known: set the body height for it (touch-down alone knows
         # only the feet that landed, and it lowers the body for a probing foot itself)
-        plane[fit] += _centre(tp, g[fit] - plane[fit])
-    worst = float(np.abs(plane[fit]).max())
+        on += _centre(tp, g - on)
+        plane[fit] = on
+    worst = float(np.abs(on).max())
     if worst > 0.0:
         k = min(1.0, step_max / worst)
         step = k * plane
-        step[~legs] = 0.0
+        if not legs.all():
+            step[~legs] = 0.0
         ts.dz[:] = _clip(ts.dz - step, -tp.reach, tp.max_rise)
         ts.lift -= step                               # (the same body frame for the swings)
 
@@ -400,6 +419,8 @@ def _lean_away(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
     the body frame by the same amount; a probing or missing foot keeps its own offset
     (moving it would take it out of its reach)."""
     fixed = ts.searching | (ts.missing & tp.stop_on_missing)
+    if not fixed.any() and not ts.shift.any() and not ts.offset.any():
+        return                   # (most ticks: nobody probes, no lean-away to undo)
     target = np.zeros(2)
     away = legs & fixed
     if tp.retreat > 0.0 and away.any():
