@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING, Dict, NamedTuple, Optional, Tuple
 import numpy as np
 
 from . import gait, kinematics, posture, stability
+from .masks import all_set
 
 if TYPE_CHECKING:     # annotations only: the controller imports this module
     from .controller import ControllerParams, ControllerState
@@ -320,7 +321,7 @@ def pose_stage(p: "ControllerParams", s: "ControllerState", feet: np.ndarray, st
     ok = ik.reachable & ik.in_limits
     # A swing foot clamped at a joint limit only rises less; the fault that
     # matters is a supporting leg that cannot hold its foothold.
-    ik_ok = bool(ok[stance].all())
+    ik_ok = all_set(ok[stance])
     if not ik_ok and not box and pose != prev:
         # standing still: keep last tick's pose if the legs still hold it (a back-off
         # bisected anew every tick dithers the joints, and the feet creep downhill)

@@ -53,6 +53,7 @@ from . import ground_model, supervisor, touchdown
 from .commands import Command
 from .estimate import Estimate, estimate
 from .fuzzy import FuzzyGainScheduler
+from .masks import any_set
 from .modes import (CALIBRATING, DISARMED, FIVE_LEG_TRANSITION, MODES, ON_FEET,  # noqa: F401
                     READY, SITTING, STANDING_UP, WALKING, sitting_pose)
 
@@ -261,7 +262,7 @@ def _support(s: ControllerState, up) -> Tuple[slope.Support, slope.Support]:
         n = slope.support_normal(feet, s.stance)
         ground = np.array(feet, float)
         swing = ~s.stance
-        if swing.any():          # a swinging foot's ground: its offsets, not the lift
+        if any_set(swing):       # a swinging foot's ground: its offsets, not the lift
             z = s.gp.neutral[:, 2].copy()
             if s.params.cfg.touchdown.enabled:
                 z += s.td.dz

@@ -29,6 +29,7 @@ import numpy as np
 
 from . import attitude, gait, kinematics, touchdown
 from .body_pose import BodyPose
+from .masks import all_set, any_set
 
 if TYPE_CHECKING:     # annotations only: the controller imports this module
     from .controller import ControllerState
@@ -192,7 +193,7 @@ def touchdown_place(s: "ControllerState", feet: np.ndarray, stance: np.ndarray,
                                     else s.params.cfg.ground_model.level_rate,
                                     level_ahead=_lean_ahead(s))
     latched = s.sup.latched
-    if tp.stop_on_missing and td.missing.any() and "foothold" not in latched:
+    if tp.stop_on_missing and any_set(td.missing) and "foothold" not in latched:
         s.sup.latch("foothold", "no ground under foot %s within %.0f mm below the others"
                     % (", ".join(str(i) for i in np.flatnonzero(td.missing)),
                        tp.max_depth * 1e3))
@@ -200,7 +201,7 @@ def touchdown_place(s: "ControllerState", feet: np.ndarray, stance: np.ndarray,
         if td.bad_reads >= tp.fault_ticks:
             s.sup.latch("contacts", "foot contact sensors: %d reads in a row failed"
                         % td.bad_reads)
-        elif td.stuck.any():
+        elif any_set(td.stuck):
             s.sup.latch("contacts", "the contact switch of foot %s never opened during a "
                         "swing (stuck closed?)" % ", ".join(str(i) for i in
                                                           np.flatnonzero(td.stuck)))
@@ -237,7 +238,7 @@ def walk(s: "ControllerState", vx: float, vy: float, wz: float, contacts: Option
     expect = src.heights(q)
     if expect is not None:
         expect = np.asarray(expect, float)
-        if expect.shape != (6,) or not np.isfinite(expect).all():
+        if expect.shape != (6,) or not all_set(np.isfinite(expect)):
             s.sup.latch("footholds", "foothold source %r expected the ground at %r "
                                      "(expected 6 finite values): not used" % (src.name, expect))
             expect = None

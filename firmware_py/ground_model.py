@@ -62,6 +62,7 @@ import numpy as np
 from . import kinematics
 from .config import GroundModelConfig
 from .footholds import FootholdObservation, FootholdQuery, FootholdSource
+from .masks import any_set, count
 
 _PRIOR_LEVER = 0.1     # m: the slope prior weighs like one point this far from the centroid
 _ESTABLISHED = 0.03    # m: a facet whose points spread this much (std) every way fixes its plane
@@ -507,7 +508,7 @@ class GroundFootholds(FootholdSource):
             return None
         swing = ~q.stance
         self.expect = np.zeros(6)
-        if swing.any():
+        if any_set(swing):
             pts = np.array(q.landing[swing], float)
             pts[:, 2] = q.gait.neutral[swing, 2]   # the stance plane, not the swing lift
             w = self._world(pts, q.pose, q.pivot, q.rotation)
@@ -536,19 +537,19 @@ class GroundFootholds(FootholdSource):
         rel = posed @ o.rotation.T               # foot - body, world axes
         standing = o.support & o.stance
         keep = standing & self.anchored
-        if keep.any():
-            self.pos = (self.anchor[keep] - rel[keep]).sum(axis=0) / int(keep.sum())   # mean
+        if any_set(keep):
+            self.pos = (self.anchor[keep] - rel[keep]).sum(axis=0) / count(keep)   # mean
         self.anchored &= standing
         new = standing & ~self.anchored
-        if new.any():
+        if any_set(new):
             self.anchor[new] = self.pos + rel[new]
             self.anchored |= new
         if self.model.empty:
-            if standing.sum() >= 3:             # the ground it stands on: one facet
+            if count(standing) >= 3:             # the ground it stands on: one facet
                 self.model.add_plane(self.pos + rel[standing])
         else:
             felt = o.landed & ~self.was_landed
-            if felt.any():
+            if any_set(felt):
                 pts = self.pos + rel[felt]
                 pts[:, 2] += self._relocalize(pts)
                 self.model.add(pts, near=self.pos)

@@ -86,6 +86,7 @@ from typing import Callable, Dict, Optional, Tuple
 import numpy as np
 
 from .config import TouchdownConfig
+from .masks import all_set, any_set, count
 
 
 # The parameters ``tp`` are the config's ``TouchdownConfig`` (config.py, ``touchdown:``).
@@ -137,7 +138,7 @@ def compose(ts: TouchdownState, feet: np.ndarray, swing_u: np.ndarray,
     """
     out = np.array(feet, float)
     base = np.where(ts.landed & (swing_u >= 0.0), nominal_z, out[:, 2])   # early: its ground
-    if legs.all():                                    # (all six walk: no masks to apply)
+    if all_set(legs):                                 # (all six walk: no masks to apply)
         out[:, 2] = base + ts.dz
         out[:, :2] += ts.offset
     else:
@@ -165,7 +166,7 @@ def plan(tp: TouchdownConfig, ts: TouchdownState, swing_u: np.ndarray, du: float
     """
     if not tp.enabled:
         return False
-    if tp.stop_on_missing and ts.missing.any():   # no ground: frozen, all others down
+    if tp.stop_on_missing and any_set(ts.missing):   # no ground: frozen, all others down
         return True
     # (whatever this tick's reading: with a failed read the search just waits -- a foot
     # must never go into stance unprobed)
@@ -180,7 +181,7 @@ def plan(tp: TouchdownConfig, ts: TouchdownState, swing_u: np.ndarray, du: float
                 continue
             ts.searching[i] = True
             ts.search_t[i] = 0.0
-    return bool(ts.searching.any())
+    return any_set(ts.searching)
 
 
 def _liftoff(ts: TouchdownState, swing_u: np.ndarray, legs: np.ndarray) -> None:
@@ -188,7 +189,7 @@ def _liftoff(ts: TouchdownState, swing_u: np.ndarray, legs: np.ndarray) -> None:
     begins a new touch-down cycle."""
     swinging = (swing_u >= 0.0) & legs
     new = swinging > ts.was_swing                     # (swinging & ~was_swing)
-    if new.any():                                     # (most ticks: none)
+    if any_set(new):                                  # (most ticks: none)
         ts.landed[new] = ts.searching[new] = ts.missing[new] = ts.opened[new] = False
         ts.short[new] = False
         ts.lift[new] = ts.dz[new]
@@ -311,9 +312,9 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
             step = swing_shape[2] * dt                # an expectation that jumps (the
             dz[i] += min(step, max(-step, want - dz[i]))    # model learnt): no jump
     _time_searches(tp, ts, dt)
-    stop = tp.stop_on_missing and bool(ts.missing.any())
+    stop = tp.stop_on_missing and any_set(ts.missing)
     rate = tp.level_rate if level_rate is None else level_rate
-    if not stop and rate > 0.0 and (tp.level_to_probe or not ts.searching.any()):
+    if not stop and rate > 0.0 and (tp.level_to_probe or not any_set(ts.searching)):
         _level(tp, ts, neutral_xy, legs, rate * dt, _level_ground(tp, ts, swing_u, expect,
                                                                   level_ahead))
     _lean_away(tp, ts, neutral_xy, legs, swing_u, step_v)
@@ -338,7 +339,7 @@ def swing_offset(lift: float, expect: float, u: float, rise_until: float,
 
 
 def _time_searches(tp: TouchdownConfig, ts: TouchdownState, dt: float) -> None:
-    if not ts.searching.any():                        # (most ticks: no search)
+    if not any_set(ts.searching):                     # (most ticks: no search)
         return
     ts.search_t[ts.searching] += dt
     late = ts.searching & (ts.search_t > max_search_time(tp))
@@ -371,7 +372,7 @@ def _level(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
     fit = legs & ~ts.missing & ~ts.short
     if not tp.level_to_probe:
         fit &= ~ts.searching
-    if fit.sum() < 3:
+    if count(fit) < 3:
         return
     g = (ts.dz if ground is None else ground)[fit]
     coef = _plane_fit(neutral_xy, fit) @ g
@@ -386,7 +387,7 @@ def _level(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
     if worst > 0.0:
         k = min(1.0, step_max / worst)
         step = k * plane
-        if not legs.all():
+        if not all_set(legs):
             step[~legs] = 0.0
         ts.dz[:] = _clip(ts.dz - step, -tp.reach, tp.max_rise)
         ts.lift -= step                               # (the same body frame for the swings)
@@ -419,7 +420,7 @@ def _lean_away(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
     the body frame by the same amount; a probing or missing foot keeps its own offset
     (moving it would take it out of its reach)."""
     fixed = ts.searching | (ts.missing & tp.stop_on_missing)
-    if not fixed.any() and not ts.shift.any() and not ts.offset.any():
+    if not any_set(fixed) and not any_set(ts.shift) and not any_set(ts.offset.ravel()):
         return                   # (most ticks: nobody probes, no lean-away to undo)
     target = np.zeros(2)
     away = legs & fixed
