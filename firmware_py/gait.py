@@ -315,14 +315,14 @@ def limit_twist(gp: GaitParams, vx: float, vy: float, wz: float) -> Tuple[float,
         k = g.max_speed / sp
         vx, vy = vx * k, vy * k
     wz = max(-g.max_yaw_rate, min(g.max_yaw_rate, wz))
-    n = gp.neutral
+    n = gp.neutral_list
     t = gp.t_stance
     worst = 0.0
     for i in range(6):
         if i == gp.failed_leg:
             continue
-        sx = (vx - wz * n[i, 1]) * t
-        sy = (vy + wz * n[i, 0]) * t
+        sx = (vx - wz * n[i][1]) * t
+        sy = (vy + wz * n[i][0]) * t
         worst = max(worst, math.hypot(sx, sy))
     if worst > g.max_stride:
         k = g.max_stride / worst

@@ -294,10 +294,12 @@ def legs_ik(robot, feet: np.ndarray) -> IKResult:
     if not all(math.isfinite(v) for row in rows for v in row):
         raise ValueError("feet targets must be finite, got %s" % (feet,))
     k = _consts(robot)
+    (c_lo, c_hi), (f_lo, f_hi), (t_lo, t_hi) = k.lim
     angles, reachable, in_limits = [], [], []
-    for i in range(6):
-        q, reach, ok = _solve_leg(k, i, rows[i][0], rows[i][1], rows[i][2])
-        angles.append([min(max(q[j], k.lim[j][0]), k.lim[j][1]) for j in range(3)])
+    for i, (fx, fy, fz) in enumerate(rows):
+        (qc, qf, qt), reach, ok = _solve_leg(k, i, fx, fy, fz)
+        angles.append((min(max(qc, c_lo), c_hi), min(max(qf, f_lo), f_hi),   # clamped
+                       min(max(qt, t_lo), t_hi)))
         reachable.append(reach)
         in_limits.append(ok)
     return IKResult(angles=np.array(angles), reachable=np.array(reachable),

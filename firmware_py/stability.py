@@ -109,13 +109,18 @@ def polygon_margin(point_xy, polygon) -> float:
     return _margin_list(float(point_xy[0]), float(point_xy[1]), poly)
 
 
+def _rows(a):
+    """An array as Python lists (iterating a (6, 3) array row by row costs 10x more)."""
+    return a.tolist() if isinstance(a, np.ndarray) else a
+
+
 def gravity_frame_rows(rotation) -> Tuple[Tuple[float, float, float], Tuple[float, float, float]]:
     """First two rows of ``Rz(-yaw) R`` (= ``Ry(ry) Rx(rx)``) for a body->world ``rotation``.
 
     ``(row_x . v, row_y . v)`` is the gravity projection of a body vector ``v``
     in the frame whose z is up and whose y follows the body heading.
     """
-    r = rotation
+    r = _rows(rotation)
     r00, r01, r02 = float(r[0][0]), float(r[0][1]), float(r[0][2])
     r10, r11, r12 = float(r[1][0]), float(r[1][1]), float(r[1][2])
     h = math.sqrt(r00 * r00 + r10 * r10)
@@ -144,7 +149,7 @@ def stability_margin(feet_body, stance, rotation, cog_body=(0.0, 0.0, 0.0)) -> f
     """
     (a0, a1, a2), (b0, b1, b2) = gravity_frame_rows(rotation)
     pts = []
-    for f, on in zip(feet_body, stance):
+    for f, on in zip(_rows(feet_body), _rows(stance)):
         if on:
             fx, fy, fz = float(f[0]), float(f[1]), float(f[2])
             pts.append((a0 * fx + a1 * fy + a2 * fz, b0 * fx + b1 * fy + b2 * fz))
