@@ -170,10 +170,14 @@ def plan(tp: TouchdownConfig, ts: TouchdownState, swing_u: np.ndarray, du: float
         return True
     # (whatever this tick's reading: with a failed read the search just waits -- a foot
     # must never go into stance unprobed)
+    # (read as Python values: a foot's own flags are set only after they were read)
+    walking, progress, landed, missing, searching, short, expect = (
+        a.tolist() for a in (legs, swing_u, ts.landed, ts.missing, ts.searching, ts.short,
+                             ts.expect))
     for i in range(6):
-        if legs[i] and swing_u[i] >= 0.0 and not ts.landed[i] and not ts.missing[i] \
-                and not ts.searching[i] and not ts.short[i] and swing_u[i] + du >= 1.0 - 1e-9:
-            if ts.expect[i] < -(tp.reach + tp.range_margin):
+        if walking[i] and progress[i] >= 0.0 and not landed[i] and not missing[i] \
+                and not searching[i] and not short[i] and progress[i] + du >= 1.0 - 1e-9:
+            if expect[i] < -(tp.reach + tp.range_margin):
                 # the ground model knows the ground there and that it is out of this
                 # leg's reach (the bottom of a valley under the middle legs): the foot
                 # waits at its reach, no support, no search, no stop (it is no edge)
@@ -383,7 +387,7 @@ def _level(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
         # only the feet that landed, and it lowers the body for a probing foot itself)
         on += _centre(tp, g - on)
         plane[fit] = on
-    worst = float(np.abs(on).max())
+    worst = max(map(abs, on.tolist()))                # (float(np.abs(on).max()))
     if worst > 0.0:
         k = min(1.0, step_max / worst)
         step = k * plane
@@ -402,7 +406,8 @@ def _centre(tp: TouchdownConfig, residual: np.ndarray) -> float:
     raises the body): none while the residuals fit, the least that makes them fit
     otherwise, the middle of the range when nothing fits."""
     lo_lim, hi_lim = -tp.reach + tp.range_margin, tp.max_rise - tp.range_margin
-    lo, hi = float(residual.min()), float(residual.max())
+    r = residual.tolist()
+    lo, hi = min(r), max(r)
     over, under = hi - hi_lim, lo_lim - lo
     if over > 0.0 and under > 0.0:
         return 0.5 * (hi + lo) - 0.5 * (hi_lim + lo_lim)
@@ -424,7 +429,7 @@ def _lean_away(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
         return                   # (most ticks: nobody probes, no lean-away to undo)
     target = np.zeros(2)
     away = legs & fixed
-    if tp.retreat > 0.0 and away.any():
+    if tp.retreat > 0.0 and any_set(away):
         for i in np.flatnonzero(away):
             d = neutral_xy[i]
             n = float(np.hypot(d[0], d[1]))
@@ -445,9 +450,9 @@ def _lean_away(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
         ts.offset[carried] += err                     # a rigid move of the body
     # a swinging foot carrying an offset left from a search drifts to the shared one
     free = legs & (swing_u >= 0.0) & ~ts.landed & ~fixed
-    if free.any():
+    if any_set(free):
         d = ts.shift - ts.offset[free]
-        if d.any():                                   # (none once they share it)
+        if any_set(d.ravel()):                        # (none once they share it)
             gap = np.hypot(d[:, 0], d[:, 1])
             far = gap > step_v
             d[far] *= (step_v / gap[far])[:, None]
