@@ -133,9 +133,9 @@ def equivalent_shift(cog: Tuple[float, float, float], pivot: np.ndarray, drx: fl
     cz = cog[2] - float(pivot[2])
     out = [0.0, 0.0]
     for sign, ax, ay in ((1.0, drx, dry), (-1.0, rx, ry)):
-        r = kinematics.rotation_xyz(ax, ay, 0.0)
-        out[0] += sign * (r[0, 0] * cx + r[0, 1] * cy + r[0, 2] * cz)
-        out[1] += sign * (r[1, 0] * cx + r[1, 1] * cy + r[1, 2] * cz)
+        (r00, r01, r02), (r10, r11, r12) = kinematics.rotation_rows_xy(ax, ay)
+        out[0] += sign * (r00 * cx + r01 * cy + r02 * cz)
+        out[1] += sign * (r10 * cx + r11 * cy + r12 * cz)
     return out[0], out[1]
 
 

@@ -142,6 +142,16 @@ def rotation_xyz(rx: float, ry: float, rz: float) -> np.ndarray:
     ])
 
 
+def rotation_rows_xy(rx: float, ry: float, rz: float = 0.0):
+    """The first two rows of ``rotation_xyz(rx, ry, rz)`` as tuples of floats (the same
+    numbers, without building the array: per-tick code that needs a few entries)."""
+    cx, sx = math.cos(rx), math.sin(rx)
+    cy, sy = math.cos(ry), math.sin(ry)
+    cz, sz = math.cos(rz), math.sin(rz)
+    return ((cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx),
+            (sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx))
+
+
 def angles_xyz(r: np.ndarray) -> np.ndarray:
     """Inverse of ``rotation_xyz``: (rx, ry, rz) with ry in [-pi/2, pi/2]."""
     ry = math.asin(max(-1.0, min(1.0, -r[2, 0])))

@@ -161,3 +161,14 @@ def test_body_pitch_raises_rear_legs_relative_to_body():
     in_body = kin.body_pose_feet(feet, rx=math.radians(5))     # nose up
     assert in_body[0, 2] < feet[0, 2]      # front foot is further below the body
     assert in_body[2, 2] > feet[2, 2]      # rear foot is closer to the body
+
+
+def test_rotation_rows_are_the_rotation_matrix_rows_exactly():
+    """``rotation_rows_xy`` (per-tick code's floats) equals ``rotation_xyz``'s first two
+    rows to the bit, on seeded angles."""
+    rng = np.random.default_rng(7)
+    for rx, ry, rz in rng.uniform(-1.5, 1.5, (200, 3)):
+        rows = kin.rotation_rows_xy(rx, ry, rz)
+        assert rows == tuple(tuple(r) for r in kin.rotation_xyz(rx, ry, rz)[:2].tolist())
+        assert kin.rotation_rows_xy(rx, ry) == tuple(
+            tuple(r) for r in kin.rotation_xyz(rx, ry, 0.0)[:2].tolist())
