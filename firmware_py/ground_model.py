@@ -168,7 +168,7 @@ class GroundModel:
     """Facets of felt ground, in a world-fixed frame (see the module docstring)."""
 
     __slots__ = ("p", "pts", "facet_of", "facets", "added", "rejected", "_shape_cache",
-                 "_member_cache", "_crease_cache", "_query_cache")
+                 "_member_cache", "_crease_cache", "_query_cache", "_group_cache")
 
     def __init__(self, p: GroundModelConfig):
         self.p = p
@@ -183,6 +183,7 @@ class GroundModel:
         # the facets' planes and their points in facet order, for ``height`` (cached with
         # the shapes: until the model changes)
         self._query_cache: Optional[tuple] = None
+        self._group_cache: Optional[tuple] = None      # (``_groups``)
 
     def copy(self) -> "GroundModel":
         c = GroundModel(self.p)
@@ -190,6 +191,7 @@ class GroundModel:
         c.facets = [f.copy() for f in self.facets]
         c.added, c.rejected = self.added, self.rejected
         c._shape_cache = c._member_cache = c._crease_cache = c._query_cache = None
+        c._group_cache = None
         return c
 
     @property
@@ -289,7 +291,7 @@ class GroundModel:
         lost = set(self.facet_of[~keep].tolist())
         self.pts, self.facet_of = self.pts[keep], self.facet_of[keep]
         self._shape_cache = self._member_cache = self._crease_cache = None
-        self._query_cache = None
+        self._query_cache = self._group_cache = None
         used = sorted(set(self.facet_of.tolist()))
         if len(used) != len(self.facets):
             remap = {k: n for n, k in enumerate(used)}
@@ -314,7 +316,7 @@ class GroundModel:
         """Facet ``k``'s plane from its running sums (``Facet.fit``: ``_fit``'s least
         squares, incrementally)."""
         self._shape_cache = self._member_cache = self._crease_cache = None
-        self._query_cache = None
+        self._query_cache = self._group_cache = None
         f = self.facets[k]
         f.coef = f.fit(self.p.prior_weight * _PRIOR_LEVER)
 
@@ -394,14 +396,25 @@ class GroundModel:
             coef = np.array([f.coef for f in self.facets])       # (nf, 3)
             grouped, starts, shapes = self.pts[:, :2], None, None
             if len(coef) > 1:
-                order = np.argsort(self.facet_of, kind="stable")
-                counts = np.bincount(self.facet_of, minlength=len(coef))
-                if counts.min() > 0:
+                order, starts = self._groups()
+                if starts is not None:
                     grouped = self.pts[order, :2]
-                    starts = np.r_[0, np.cumsum(counts)[:-1]]
                 shapes = self._shapes().tolist()
             self._query_cache = (coef, grouped, starts, shapes)
         return self._query_cache
+
+    def _groups(self) -> tuple:
+        """The points grouped by facet (cached until the model changes): (order, starts),
+        the point indices sorted by facet (stable) and where each facet's run begins in
+        that order -- starts None if a facet has no points (``_keep`` never leaves one)."""
+        if self._group_cache is None:
+            counts = np.bincount(self.facet_of, minlength=len(self.facets))
+            starts = None
+            if len(counts) and counts.min() > 0:
+                starts = np.zeros(len(counts), int)
+                np.cumsum(counts[:-1], out=starts[1:])
+            self._group_cache = (np.argsort(self.facet_of, kind="stable"), starts)
+        return self._group_cache
 
     def crease(self) -> float:
         """rad, the sharpest change of surface direction between two facets (0 for one
