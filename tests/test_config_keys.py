@@ -210,8 +210,9 @@ def _read_back(s, k):
 
 def _scripted_run(cfg, ticks, tilt_from=1000, tilt_to=1700, battery_lost=1800, tilt_deg=33.0):
     """Arm, walk, a 33 deg tilt (a roof pitch beyond the rating), a foot that lands early
-    (ground higher), a lost battery reading, a failed leg: every branch that reads a
-    setting. ``tilt_deg`` 50: a support plane no roof has (sit down, in place)."""
+    (ground higher), a foot that finds no ground for a moment (it searches, the body leans
+    away), a lost battery reading, a failed leg: every branch that reads a setting.
+    ``tilt_deg`` 50: a support plane no roof has (sit down, in place)."""
     import math
     from hexapod.firmware_py import controller as ctl, gait
     from hexapod.firmware_py.commands import Command
@@ -223,6 +224,8 @@ def _scripted_run(cfg, ticks, tilt_from=1000, tilt_to=1700, battery_lost=1800, t
         th = math.radians(tilt_deg) if tilt_from < k < tilt_to else 0.0
         u = gait.swing_progress(s.gp, s.gs)
         contacts = (u < 0) | (u > 0.7)            # swing feet touch down early
+        if 540 <= k < 580:
+            contacts[0] = u[0] < 0                # ... but foot 0 finds nothing: a search
         smp = ctl.Sample(t=t, imu=ImuSample(t=t, accel=np.array([0.0, g * math.sin(th),
                                                                  g * math.cos(th)]),
                                             gyro=np.zeros(3), mag=np.array([0.0, 20.0, -40.0])),
