@@ -60,6 +60,7 @@ Start and stop
     ``active = False`` (standing).
 """
 import math
+import struct
 from dataclasses import dataclass
 from typing import Optional, Sequence, Tuple
 
@@ -306,9 +307,23 @@ def stance_mask(gp: GaitParams, gs: GaitState) -> np.ndarray:
 
 
 def limit_twist(gp: GaitParams, vx: float, vy: float, wz: float) -> Tuple[float, float, float]:
-    """Clamp a commanded twist to the speed, yaw-rate and stride limits."""
+    """Clamp a commanded twist to the speed, yaw-rate and stride limits.
+
+    Asked every tick with the same command most of the time: the last answer is kept
+    on ``gp`` (as ``neutral_list``), keyed by the command's exact bits (so 0.0 and -0.0
+    are two commands, as they give two answers)."""
     if not (math.isfinite(vx) and math.isfinite(vy) and math.isfinite(wz)):
         raise ValueError("commanded twist must be finite, got (%r, %r, %r)" % (vx, vy, wz))
+    key = struct.pack("3d", vx, vy, wz)
+    last = gp.__dict__.get("_limited")
+    if last is not None and last[0] == key:
+        return last[1]
+    out = _limit_twist(gp, vx, vy, wz)
+    object.__setattr__(gp, "_limited", (key, out))     # (a cache, as gp.neutral_list)
+    return out
+
+
+def _limit_twist(gp: GaitParams, vx: float, vy: float, wz: float) -> Tuple[float, float, float]:
     g = gp.config
     sp = math.hypot(vx, vy)
     if sp > g.max_speed:

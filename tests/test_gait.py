@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hexapod.firmware_py import bezier, gait, kinematics, stability
+from hexapod.firmware_py import bezier, config, gait, kinematics, stability
 
 DT = 0.01
 
@@ -245,3 +245,22 @@ def test_touchdown_points_and_heights_are_the_swing_end(robot):
         for i in range(6):
             assert tuple(p[i]) == gait.touchdown_point(gp.neutral_list[i], vx, vy, wz,
                                                        gp.t_stance)
+
+
+def test_limit_twist_keeps_its_last_answer_exactly():
+    """``gait.limit_twist`` remembers its last answer per gait: a repeated command gets
+    the same numbers as a fresh computation, a new one (including -0.0 for 0.0, which
+    gives another answer's signs) is computed anew, and a non-finite command still
+    raises."""
+    import math
+    gp = gait.GaitParams.from_config(config.load_robot_config())
+    rng = np.random.default_rng(3)
+    cmds = [tuple(v) for v in rng.uniform(-0.5, 0.5, (40, 3))]
+    cmds += [(0.0, 0.1, 0.0), (-0.0, 0.1, 0.0), (0.0, 0.1, -0.0), (0.0, 0.0, 0.0)]
+    for cmd in cmds + cmds[::-1] + [c for c in cmds for _ in range(2)]:
+        got = gait.limit_twist(gp, *cmd)
+        want = gait._limit_twist(gp, *cmd)
+        assert got == want
+        assert [math.copysign(1.0, v) for v in got] == [math.copysign(1.0, v) for v in want]
+    with pytest.raises(ValueError):
+        gait.limit_twist(gp, float("nan"), 0.0, 0.0)
