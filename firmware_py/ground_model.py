@@ -62,7 +62,7 @@ import numpy as np
 from . import kinematics
 from .config import GroundModelConfig
 from .footholds import FootholdObservation, FootholdQuery, FootholdSource
-from .masks import any_set, count
+from .masks import all_set, any_set, count
 
 _PRIOR_LEVER = 0.1     # m: the slope prior weighs like one point this far from the centroid
 _ESTABLISHED = 0.03    # m: a facet whose points spread this much (std) every way fixes its plane
@@ -203,12 +203,12 @@ class GroundModel:
         """Take world points on the surface (touch-downs, or any other evidence).
         ``near``: the body position, to forget points far from it."""
         for q in np.atleast_2d(np.asarray(points, float)):
-            if np.isfinite(q).all():
+            if all_set(np.isfinite(q)):
                 self._add_one(q)
         if near is not None and len(self.pts):
             d = np.hypot(self.pts[:, 0] - near[0], self.pts[:, 1] - near[1])
             keep = d <= self.p.forget_distance
-            if not keep.all():
+            if not all_set(keep):
                 self._keep(keep)
 
     def add_plane(self, points: np.ndarray) -> None:
@@ -233,12 +233,12 @@ class GroundModel:
             # the ground is where it was felt last: older points of other facets here go
             d = np.hypot(self.pts[:, 0] - q[0], self.pts[:, 1] - q[1])
             close = d < p.replace_radius
-            if close.any():
+            if any_set(close):
                 dz = np.abs(self.pts[close, 2] - q[2])
                 stale = np.zeros(len(self.pts), bool)
                 stale[np.flatnonzero(close)[dz > p.facet_tol]] = True
-                if stale.any():
-                    self.rejected += int(stale.sum())
+                if any_set(stale):
+                    self.rejected += count(stale)
                     self._keep(~stale)
         k = self._facet_for(q)
         self.pts = np.concatenate((self.pts, q[None, :]))
@@ -582,9 +582,9 @@ class GroundFootholds(FootholdSource):
         gain = self.p.relocalize_gain
         r = pts[:, 2] - self.model.height(pts[:, :2])
         known = np.abs(r) <= self.p.facet_tol
-        if not known.any() or gain == 0.0:
+        if not any_set(known) or gain == 0.0:
             return 0.0
-        c = -gain * (float(r[known].sum()) / int(known.sum()))    # (the mean)
+        c = -gain * (float(r[known].sum()) / count(known))    # (the mean)
         self.pos[2] += c
         self.anchor[:, 2] += c
         return c

@@ -67,6 +67,7 @@ import numpy as np
 from hexapod.hal.types import Vector
 
 HALF_PI = 0.5 * math.pi
+_TWO_PI = 2.0 * math.pi
 _REACH_TOL = 1e-12   # m, numerical slack on the reachable band
 _LIMIT_TOL = 1e-9    # rad, numerical slack on joint limits
 
@@ -222,7 +223,8 @@ class _Consts(object):
     """Per-robot constants as Python floats: the per-tick IK runs on plain floats
     (about 7x faster than numpy on (6,)-sized arrays, which matters on a Jetson)."""
 
-    __slots__ = ("geometry", "limits", "hips", "cs", "l1", "l2", "l3", "lim", "d_min", "d_max")
+    __slots__ = ("geometry", "limits", "hips", "cs", "l1", "l2", "l3", "lim", "d_min", "d_max",
+                 "bounds", "reach", "knee_num", "knee_den", "l2sq", "l3sq", "two_l2")
 
     def __init__(self, robot):
         g = robot.geometry
@@ -232,6 +234,12 @@ class _Consts(object):
         self.l1, self.l2, self.l3 = float(g.coxa), float(g.femur), float(g.tibia)
         self.lim = [tuple(float(v) for v in row) for row in robot.joint_limits]
         self.d_min, self.d_max = abs(self.l2 - self.l3), self.l2 + self.l3
+        # the same numbers _solve_leg would compute from the above on every call
+        self.bounds = [(lo - _LIMIT_TOL, hi + _LIMIT_TOL) for lo, hi in self.lim]
+        self.reach = (self.d_min - _REACH_TOL, self.d_max + _REACH_TOL)
+        l2, l3 = self.l2, self.l3
+        self.knee_num, self.knee_den = l2 * l2 + l3 * l3, 2.0 * l2 * l3
+        self.l2sq, self.l3sq, self.two_l2 = l2 * l2, l3 * l3, 2.0 * l2
 
 
 #: id(geometry) -> _Consts. Keyed by the (immutable) geometry and joint-limit objects,
@@ -259,17 +267,17 @@ def _solve_leg(k: _Consts, i: int, fx: float, fy: float, fz: float):
     lx = c * dx + s * dy                      # foot in the leg frame (eq. 6)
     ly = -s * dx + c * dy
     lz = fz - hz
-    (c_lo, c_hi), (f_lo, f_hi), (t_lo, t_hi) = k.lim
+    (c_lo, c_hi), (f_lo, f_hi), (t_lo, t_hi) = k.bounds     # the limits +- _LIMIT_TOL
     psi = math.atan2(ly, lx)                  # eq. 4-5: coxa azimuth
     r = math.hypot(lx, ly) - k.l1
-    if not c_lo - _LIMIT_TOL <= psi <= c_hi + _LIMIT_TOL:
+    if not c_lo <= psi <= c_hi:
         # Foot tucked in behind the coxa axis: the other azimuth, negative reach.
         flip = math.atan2(-ly, -lx)
-        if c_lo - _LIMIT_TOL <= flip <= c_hi + _LIMIT_TOL:
+        if c_lo <= flip <= c_hi:
             psi, r = flip, -math.hypot(lx, ly) - k.l1
     dist = math.hypot(r, lz)
-    l2, l3 = k.l2, k.l3
-    reachable = k.d_min - _REACH_TOL <= dist <= k.d_max + _REACH_TOL
+    reach_lo, reach_hi = k.reach              # d_min, d_max +- _REACH_TOL
+    reachable = reach_lo <= dist <= reach_hi
     if not reachable:
         d_safe = min(max(dist, k.d_min + 1e-9), k.d_max - 1e-9)
         if dist > 0.0:
@@ -277,16 +285,15 @@ def _solve_leg(k: _Consts, i: int, fx: float, fy: float, fz: float):
         else:
             r = d_safe
         dist = d_safe
-    # eq. 8-9: law of cosines in the leg plane, knee-up branch.
-    cos_knee = (l2 * l2 + l3 * l3 - dist * dist) / (2.0 * l2 * l3)
+    # eq. 8-9: law of cosines in the leg plane, knee-up branch
+    # (l2^2 + l3^2 - d^2) / (2 l2 l3) and (l2^2 + d^2 - l3^2) / (2 l2 d), constants from k
+    cos_knee = (k.knee_num - dist * dist) / k.knee_den
     knee = math.acos(min(1.0, max(-1.0, cos_knee)))           # interior angle at the knee
-    cos_a = (l2 * l2 + dist * dist - l3 * l3) / (2.0 * l2 * max(dist, 1e-12))
+    cos_a = (k.l2sq + dist * dist - k.l3sq) / (k.two_l2 * max(dist, 1e-12))
     phi_f = math.atan2(lz, r) + math.acos(min(1.0, max(-1.0, cos_a)))   # femur elevation
-    qf = (-phi_f + math.pi) % (2.0 * math.pi) - math.pi
+    qf = (-phi_f + math.pi) % _TWO_PI - math.pi
     qt = knee - HALF_PI
-    ok = (reachable and c_lo - _LIMIT_TOL <= psi <= c_hi + _LIMIT_TOL
-          and f_lo - _LIMIT_TOL <= qf <= f_hi + _LIMIT_TOL
-          and t_lo - _LIMIT_TOL <= qt <= t_hi + _LIMIT_TOL)
+    ok = (reachable and c_lo <= psi <= c_hi and f_lo <= qf <= f_hi and t_lo <= qt <= t_hi)
     return (psi, qf, qt), reachable, ok
 
 
