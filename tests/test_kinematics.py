@@ -172,3 +172,53 @@ def test_rotation_rows_are_the_rotation_matrix_rows_exactly():
         assert rows == tuple(tuple(r) for r in kin.rotation_xyz(rx, ry, rz)[:2].tolist())
         assert kin.rotation_rows_xy(rx, ry) == tuple(
             tuple(r) for r in kin.rotation_xyz(rx, ry, 0.0)[:2].tolist())
+
+
+def _solve_leg_reference(robot, i, fx, fy, fz):
+    """``_solve_leg`` as it was written before its constants moved into ``_Consts``
+    (every bound and product computed in the call): the definition it must equal."""
+    g, lim, tol, rtol = robot.geometry, robot.joint_limits.tolist(), kin._LIMIT_TOL, kin._REACH_TOL
+    leg = g.legs[i]
+    hx, hy, hz = (float(v) for v in leg.hip)
+    c, s = math.cos(leg.yaw), math.sin(leg.yaw)
+    l1, l2, l3 = float(g.coxa), float(g.femur), float(g.tibia)
+    d_min, d_max = abs(l2 - l3), l2 + l3
+    dx, dy = fx - hx, fy - hy
+    lx, ly, lz = c * dx + s * dy, -s * dx + c * dy, fz - hz
+    (c_lo, c_hi), (f_lo, f_hi), (t_lo, t_hi) = lim
+    psi = math.atan2(ly, lx)
+    r = math.hypot(lx, ly) - l1
+    if not c_lo - tol <= psi <= c_hi + tol:
+        flip = math.atan2(-ly, -lx)
+        if c_lo - tol <= flip <= c_hi + tol:
+            psi, r = flip, -math.hypot(lx, ly) - l1
+    dist = math.hypot(r, lz)
+    reachable = d_min - rtol <= dist <= d_max + rtol
+    if not reachable:
+        d_safe = min(max(dist, d_min + 1e-9), d_max - 1e-9)
+        if dist > 0.0:
+            r, lz = r * d_safe / dist, lz * d_safe / dist
+        else:
+            r = d_safe
+        dist = d_safe
+    knee = math.acos(min(1.0, max(-1.0, (l2 * l2 + l3 * l3 - dist * dist) / (2.0 * l2 * l3))))
+    cos_a = (l2 * l2 + dist * dist - l3 * l3) / (2.0 * l2 * max(dist, 1e-12))
+    phi_f = math.atan2(lz, r) + math.acos(min(1.0, max(-1.0, cos_a)))
+    qf = (-phi_f + math.pi) % (2.0 * math.pi) - math.pi
+    qt = knee - kin.HALF_PI
+    ok = (reachable and c_lo - tol <= psi <= c_hi + tol and f_lo - tol <= qf <= f_hi + tol
+          and t_lo - tol <= qt <= t_hi + tol)
+    return (psi, qf, qt), reachable, ok
+
+
+def test_the_leg_ik_with_its_constants_once_equals_its_definition_to_the_bit():
+    """``_solve_leg`` with the constants from ``_Consts`` gives the same angles and flags,
+    bit for bit, as the same formulas evaluated in the call, over seeded targets around
+    every leg's workspace (reachable, out of reach, tucked in behind the coxa)."""
+    rng = np.random.default_rng(11)
+    k = kin._consts(ROBOT)
+    feet = kin.standing_feet(ROBOT)
+    for i in range(6):
+        for d in rng.normal(0.0, 0.06, (300, 3)):
+            f = [float(v) for v in feet[i] + d]
+            assert kin._solve_leg(k, i, *f) == _solve_leg_reference(ROBOT, i, *f)
