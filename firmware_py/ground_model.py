@@ -62,6 +62,7 @@ import numpy as np
 from . import kinematics
 from .config import GroundModelConfig
 from .footholds import FootholdObservation, FootholdQuery, FootholdSource
+from .masks import all_set, any_set, count
 
 _PRIOR_LEVER = 0.1     # m: the slope prior weighs like one point this far from the centroid
 _ESTABLISHED = 0.03    # m: a facet whose points spread this much (std) every way fixes its plane
@@ -167,7 +168,7 @@ class GroundModel:
     """Facets of felt ground, in a world-fixed frame (see the module docstring)."""
 
     __slots__ = ("p", "pts", "facet_of", "facets", "added", "rejected", "_shape_cache",
-                 "_member_cache", "_crease_cache")
+                 "_member_cache", "_crease_cache", "_query_cache", "_group_cache")
 
     def __init__(self, p: GroundModelConfig):
         self.p = p
@@ -179,13 +180,18 @@ class GroundModel:
         self._shape_cache: Optional[np.ndarray] = None
         self._member_cache: Optional[np.ndarray] = None
         self._crease_cache: Optional[float] = None
+        # the facets' planes and their points in facet order, for ``height`` (cached with
+        # the shapes: until the model changes)
+        self._query_cache: Optional[tuple] = None
+        self._group_cache: Optional[tuple] = None      # (``_groups``)
 
     def copy(self) -> "GroundModel":
         c = GroundModel(self.p)
         c.pts, c.facet_of = self.pts.copy(), self.facet_of.copy()
         c.facets = [f.copy() for f in self.facets]
         c.added, c.rejected = self.added, self.rejected
-        c._shape_cache = c._member_cache = c._crease_cache = None
+        c._shape_cache = c._member_cache = c._crease_cache = c._query_cache = None
+        c._group_cache = None
         return c
 
     @property
@@ -197,12 +203,12 @@ class GroundModel:
         """Take world points on the surface (touch-downs, or any other evidence).
         ``near``: the body position, to forget points far from it."""
         for q in np.atleast_2d(np.asarray(points, float)):
-            if np.isfinite(q).all():
+            if all_set(np.isfinite(q)):
                 self._add_one(q)
         if near is not None and len(self.pts):
             d = np.hypot(self.pts[:, 0] - near[0], self.pts[:, 1] - near[1])
             keep = d <= self.p.forget_distance
-            if not keep.all():
+            if not all_set(keep):
                 self._keep(keep)
 
     def add_plane(self, points: np.ndarray) -> None:
@@ -227,12 +233,12 @@ class GroundModel:
             # the ground is where it was felt last: older points of other facets here go
             d = np.hypot(self.pts[:, 0] - q[0], self.pts[:, 1] - q[1])
             close = d < p.replace_radius
-            if close.any():
+            if any_set(close):
                 dz = np.abs(self.pts[close, 2] - q[2])
                 stale = np.zeros(len(self.pts), bool)
                 stale[np.flatnonzero(close)[dz > p.facet_tol]] = True
-                if stale.any():
-                    self.rejected += int(stale.sum())
+                if any_set(stale):
+                    self.rejected += count(stale)
                     self._keep(~stale)
         k = self._facet_for(q)
         self.pts = np.concatenate((self.pts, q[None, :]))
@@ -285,6 +291,7 @@ class GroundModel:
         lost = set(self.facet_of[~keep].tolist())
         self.pts, self.facet_of = self.pts[keep], self.facet_of[keep]
         self._shape_cache = self._member_cache = self._crease_cache = None
+        self._query_cache = self._group_cache = None
         used = sorted(set(self.facet_of.tolist()))
         if len(used) != len(self.facets):
             remap = {k: n for n, k in enumerate(used)}
@@ -309,6 +316,7 @@ class GroundModel:
         """Facet ``k``'s plane from its running sums (``Facet.fit``: ``_fit``'s least
         squares, incrementally)."""
         self._shape_cache = self._member_cache = self._crease_cache = None
+        self._query_cache = self._group_cache = None
         f = self.facets[k]
         f.coef = f.fit(self.p.prior_weight * _PRIOR_LEVER)
 
@@ -328,16 +336,44 @@ class GroundModel:
     # ---------------------------------------------------------------- prediction
     def height(self, xy: np.ndarray) -> np.ndarray:
         """(n,) predicted surface height z at the world points ``xy`` (n, 2); NaN where
-        the model is empty."""
+        the model is empty.
+
+        Asked every tick for the swinging feet (a few queries, tens of points): the
+        facets' planes and the points grouped by facet are cached until the model
+        changes (``_queries``), the squared distance of each query to each facet's
+        nearest point is one ``minimum.reduceat`` over the groups, and the choice
+        between the two nearest facets is made per query in plain floats -- the same
+        numbers as the all-arrays form (``_height_arrays``, tests/test_ground_model.py)
+        at a third of its numpy calls."""
         xy = np.atleast_2d(np.asarray(xy, float))
         n = len(xy)
         if self.empty:
             return np.full(n, np.nan)
-        nf = len(self.facets)
+        coef, grouped, starts, shapes = self._queries()
+        z = coef[:, 0] + xy @ coef[:, 1:].T                        # (n, nf)
+        if len(coef) == 1:
+            return z[:, 0]
+        if starts is None:              # (a facet without points: never kept, _keep)
+            return self._height_arrays(xy)
+        dx = xy[:, None, :] - grouped[None, :, :]
+        d2 = (dx * dx).sum(axis=2)                                 # (n, points) squared
+        # squared distance of each query to each facet's nearest point
+        dist = np.minimum.reduceat(d2, starts, axis=1)             # (n, nf)
+        order = np.argsort(dist, axis=1)[:, :2].tolist()
+        band = self.p.blend_band
+        out = []
+        for zi, di, (k1, k2) in zip(z.tolist(), dist.tolist(), order):
+            z1, z2 = zi[k1], zi[k2]
+            shape = shapes[k1][k2] if math.sqrt(di[k2]) - math.sqrt(di[k1]) <= band else 0
+            out.append(min(z1, z2) if shape > 0 else max(z1, z2) if shape < 0 else z1)
+        return np.array(out)
+
+    def _height_arrays(self, xy: np.ndarray) -> np.ndarray:
+        """``height`` of (n, 2) world points for a model with two facets or more, all in
+        arrays (n x facets x points): the definition ``height`` computes faster."""
+        n = len(xy)
         coef = np.array([f.coef for f in self.facets])           # (nf, 3)
         z = coef[:, 0] + xy @ coef[:, 1:].T                        # (n, nf)
-        if nf == 1:
-            return z[:, 0]
         dx = xy[:, None, :] - self.pts[None, :, :2]
         d2 = (dx * dx).sum(axis=2)                                 # (n, points) squared
         # squared distance of each query to each facet's nearest point
@@ -350,6 +386,35 @@ class GroundModel:
         shape = np.where(dist[rows, k2] - dist[rows, k1] <= self.p.blend_band,
                          self._shapes()[k1, k2], 0)
         return np.where(shape > 0, np.minimum(z1, z2), np.where(shape < 0, np.maximum(z1, z2), z1))
+
+    def _queries(self) -> tuple:
+        """What ``height`` needs of the model, cached until it changes: the planes' (nf, 3)
+        coefficients, the points' plan positions grouped by facet
+        and the index where each group starts (None if a facet has no points), and
+        ``_shapes`` as nested lists."""
+        if self._query_cache is None:
+            coef = np.array([f.coef for f in self.facets])       # (nf, 3)
+            grouped, starts, shapes = self.pts[:, :2], None, None
+            if len(coef) > 1:
+                order, starts = self._groups()
+                if starts is not None:
+                    grouped = self.pts[order, :2]
+                shapes = self._shapes().tolist()
+            self._query_cache = (coef, grouped, starts, shapes)
+        return self._query_cache
+
+    def _groups(self) -> tuple:
+        """The points grouped by facet (cached until the model changes): (order, starts),
+        the point indices sorted by facet (stable) and where each facet's run begins in
+        that order -- starts None if a facet has no points (``_keep`` never leaves one)."""
+        if self._group_cache is None:
+            counts = np.bincount(self.facet_of, minlength=len(self.facets))
+            starts = None
+            if len(counts) and counts.min() > 0:
+                starts = np.zeros(len(counts), int)
+                np.cumsum(counts[:-1], out=starts[1:])
+            self._group_cache = (np.argsort(self.facet_of, kind="stable"), starts)
+        return self._group_cache
 
     def crease(self) -> float:
         """rad, the sharpest change of surface direction between two facets (0 for one
@@ -456,7 +521,7 @@ class GroundFootholds(FootholdSource):
             return None
         swing = ~q.stance
         self.expect = np.zeros(6)
-        if swing.any():
+        if any_set(swing):
             pts = np.array(q.landing[swing], float)
             pts[:, 2] = q.gait.neutral[swing, 2]   # the stance plane, not the swing lift
             w = self._world(pts, q.pose, q.pivot, q.rotation)
@@ -485,19 +550,19 @@ class GroundFootholds(FootholdSource):
         rel = posed @ o.rotation.T               # foot - body, world axes
         standing = o.support & o.stance
         keep = standing & self.anchored
-        if keep.any():
-            self.pos = (self.anchor[keep] - rel[keep]).sum(axis=0) / int(keep.sum())   # mean
+        if any_set(keep):
+            self.pos = (self.anchor[keep] - rel[keep]).sum(axis=0) / count(keep)   # mean
         self.anchored &= standing
         new = standing & ~self.anchored
-        if new.any():
+        if any_set(new):
             self.anchor[new] = self.pos + rel[new]
             self.anchored |= new
         if self.model.empty:
-            if standing.sum() >= 3:             # the ground it stands on: one facet
+            if count(standing) >= 3:             # the ground it stands on: one facet
                 self.model.add_plane(self.pos + rel[standing])
         else:
             felt = o.landed & ~self.was_landed
-            if felt.any():
+            if any_set(felt):
                 pts = self.pos + rel[felt]
                 pts[:, 2] += self._relocalize(pts)
                 self.model.add(pts, near=self.pos)
@@ -517,9 +582,9 @@ class GroundFootholds(FootholdSource):
         gain = self.p.relocalize_gain
         r = pts[:, 2] - self.model.height(pts[:, :2])
         known = np.abs(r) <= self.p.facet_tol
-        if not known.any() or gain == 0.0:
+        if not any_set(known) or gain == 0.0:
             return 0.0
-        c = -gain * (float(r[known].sum()) / int(known.sum()))    # (the mean)
+        c = -gain * (float(r[known].sum()) / count(known))    # (the mean)
         self.pos[2] += c
         self.anchor[:, 2] += c
         return c

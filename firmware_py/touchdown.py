@@ -86,6 +86,7 @@ from typing import Callable, Dict, Optional, Tuple
 import numpy as np
 
 from .config import TouchdownConfig
+from .masks import all_set, any_set, count
 
 
 # The parameters ``tp`` are the config's ``TouchdownConfig`` (config.py, ``touchdown:``).
@@ -139,7 +140,7 @@ def compose(ts: TouchdownState, feet: np.ndarray, swing_u: np.ndarray,
     """
     out = np.array(feet, float)
     base = np.where(ts.landed & (swing_u >= 0.0), nominal_z, out[:, 2])   # early: its ground
-    if legs.all():                                    # (all six walk: no masks to apply)
+    if all_set(legs):                                 # (all six walk: no masks to apply)
         out[:, 2] = base + ts.dz
         out[:, :2] += ts.offset
     else:
@@ -167,7 +168,7 @@ def plan(tp: TouchdownConfig, ts: TouchdownState, swing_u: np.ndarray, du: float
     """
     if not tp.enabled:
         return False
-    if tp.stop_on_missing and ts.missing.any():   # no ground: frozen, all others down
+    if tp.stop_on_missing and any_set(ts.missing):   # no ground: frozen, all others down
         return True
     # (whatever this tick's reading: with a failed read the search just waits -- a foot
     # must never go into stance unprobed)
@@ -189,12 +190,12 @@ def _liftoff(ts: TouchdownState, swing_u: np.ndarray, legs: np.ndarray) -> None:
     """Per-foot cycle bookkeeping, every tick on every path: a foot that starts a swing
     begins a new touch-down cycle."""
     swinging = (swing_u >= 0.0) & legs
-    new = swinging & ~ts.was_swing
-    if new.any():                                     # (most ticks: none)
+    new = swinging > ts.was_swing                     # (swinging & ~was_swing)
+    if any_set(new):                                  # (most ticks: none)
         ts.landed[new] = ts.searching[new] = ts.missing[new] = ts.opened[new] = False
         ts.short[new] = False
         ts.lift[new] = ts.dz[new]
-    ts.searching[~swinging] = False
+    ts.searching &= swinging                          # (searching[~swinging] = False)
     ts.was_swing[:] = swinging
 
 
@@ -268,13 +269,15 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
         ts.last[:] = out[:, 2] - nominal_z
         return out, support_mask(tp, ts, swing_u, legs)
     ts.bad_reads = 0
-    c = np.asarray(contacts, bool)
+    # (the inputs as Python values: the loop reads them per foot)
+    c = np.asarray(contacts, bool).tolist()
+    walking, progress = legs.tolist(), swing_u.tolist()
     dz = ts.dz
     step_v = tp.search_speed * dt
     for i in range(6):
-        if not legs[i]:
+        if not walking[i]:
             continue
-        u = swing_u[i]
+        u = progress[i]
         if u < 0.0:
             # stance: keep the ground it found. A stance foot that reads no contact is
             # NOT lowered after the ground: a foot unloads when the body starts to tip,
@@ -306,17 +309,16 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
             _search(tp, ts, i, legs, swing_u, feet[i], nominal_z[i], step_v, reach_ok)
         elif expect is not None:
             target = min(max(float(expect[i]), -tp.reach), tp.max_rise)
-            want = swing_offset(float(ts.lift[i]), target, float(u), swing_shape[0],
+            want = swing_offset(float(ts.lift[i]), target, u, swing_shape[0],
                                 swing_shape[1])
             step = swing_shape[2] * dt                # an expectation that jumps (the
             dz[i] += min(step, max(-step, want - dz[i]))    # model learnt): no jump
     _time_searches(tp, ts, dt)
-    stop = tp.stop_on_missing and bool(ts.missing.any())
+    stop = tp.stop_on_missing and any_set(ts.missing)
     rate = tp.level_rate if level_rate is None else level_rate
-    if not stop and rate > 0.0 and (tp.level_to_probe or not ts.searching.any()):
-        ahead = (swing_u >= 0.0) & ~ts.landed & ~ts.searching & level_ahead
-        _level(tp, ts, neutral_xy, legs, rate * dt, None if expect is None else
-               np.where(ahead, _clip(expect, -tp.reach, tp.max_rise), ts.dz))
+    if not stop and rate > 0.0 and (tp.level_to_probe or not any_set(ts.searching)):
+        _level(tp, ts, neutral_xy, legs, rate * dt, _level_ground(tp, ts, swing_u, expect,
+                                                                  level_ahead))
     _lean_away(tp, ts, neutral_xy, legs, swing_u, step_v)
     out = compose(ts, feet, swing_u, nominal_z, legs)
     ts.last[:] = out[:, 2] - nominal_z
@@ -339,11 +341,26 @@ def swing_offset(lift: float, expect: float, u: float, rise_until: float,
 
 
 def _time_searches(tp: TouchdownConfig, ts: TouchdownState, dt: float) -> None:
+    if not any_set(ts.searching):                     # (most ticks: no search)
+        return
     ts.search_t[ts.searching] += dt
     late = ts.searching & (ts.search_t > max_search_time(tp))
     if late.any():                                    # no answer in time: treat as no ground
         ts.searching[late] = False
         ts.missing[late] = True
+
+
+def _level_ground(tp: TouchdownConfig, ts: TouchdownState, swing_u: np.ndarray,
+                  expect: Optional[np.ndarray], level_ahead: bool) -> Optional[np.ndarray]:
+    """The offsets ``_level`` fits with a ground model (``expect``): ``dz``, and with
+    ``level_ahead`` a swinging foot (not landed, not searching) where it is expected to
+    land; None without one (``dz`` itself)."""
+    if expect is None:
+        return None
+    if not level_ahead:
+        return ts.dz.copy()
+    ahead = (swing_u >= 0.0) & ~ts.landed & ~ts.searching
+    return np.where(ahead, _clip(expect, -tp.reach, tp.max_rise), ts.dz)
 
 
 def _level(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
@@ -357,20 +374,23 @@ def _level(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
     fit = legs & ~ts.missing & ~ts.short
     if not tp.level_to_probe:
         fit &= ~ts.searching
-    if fit.sum() < 3:
+    if count(fit) < 3:
         return
-    g = ts.dz if ground is None else ground
-    coef = _plane_fit(neutral_xy, fit) @ g[fit]
+    g = (ts.dz if ground is None else ground)[fit]
+    coef = _plane_fit(neutral_xy, fit) @ g
     plane = coef[0] + neutral_xy @ coef[1:]
+    on = plane[fit]
     if ground is not None:
         # the ground ahead is known: set the body height for it (touch-down alone knows
         # only the feet that landed, and it lowers the body for a probing foot itself)
-        plane[fit] += _centre(tp, g[fit] - plane[fit])
-    worst = float(np.abs(plane[fit]).max())
+        on += _centre(tp, g - on)
+        plane[fit] = on
+    worst = max(map(abs, on.tolist()))                # (float(np.abs(on).max()))
     if worst > 0.0:
         k = min(1.0, step_max / worst)
         step = k * plane
-        step[~legs] = 0.0
+        if not all_set(legs):
+            step[~legs] = 0.0
         ts.dz[:] = _clip(ts.dz - step, -tp.reach, tp.max_rise)
         ts.lift -= step                               # (the same body frame for the swings)
 
@@ -384,7 +404,8 @@ def _centre(tp: TouchdownConfig, residual: np.ndarray) -> float:
     raises the body): none while the residuals fit, the least that makes them fit
     otherwise, the middle of the range when nothing fits."""
     lo_lim, hi_lim = -tp.reach + tp.range_margin, tp.max_rise - tp.range_margin
-    lo, hi = float(residual.min()), float(residual.max())
+    r = residual.tolist()
+    lo, hi = min(r), max(r)
     over, under = hi - hi_lim, lo_lim - lo
     if over > 0.0 and under > 0.0:
         return 0.5 * (hi + lo) - 0.5 * (hi_lim + lo_lim)
@@ -402,9 +423,11 @@ def _lean_away(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
     the body frame by the same amount; a probing or missing foot keeps its own offset
     (moving it would take it out of its reach)."""
     fixed = ts.searching | (ts.missing & tp.stop_on_missing)
+    if not any_set(fixed) and not any_set(ts.shift) and not any_set(ts.offset.ravel()):
+        return                   # (most ticks: nobody probes, no lean-away to undo)
     target = np.zeros(2)
     away = legs & fixed
-    if tp.retreat > 0.0 and away.any():
+    if tp.retreat > 0.0 and any_set(away):
         for i in np.flatnonzero(away):
             d = neutral_xy[i]
             n = float(np.hypot(d[0], d[1]))
@@ -425,9 +448,9 @@ def _lean_away(tp: TouchdownConfig, ts: TouchdownState, neutral_xy: np.ndarray,
         ts.offset[carried] += err                     # a rigid move of the body
     # a swinging foot carrying an offset left from a search drifts to the shared one
     free = legs & (swing_u >= 0.0) & ~ts.landed & ~fixed
-    if free.any():
+    if any_set(free):
         d = ts.shift - ts.offset[free]
-        if d.any():                                   # (none once they share it)
+        if any_set(d.ravel()):                        # (none once they share it)
             gap = np.hypot(d[:, 0], d[:, 1])
             far = gap > step_v
             d[far] *= (step_v / gap[far])[:, None]

@@ -211,8 +211,9 @@ def _read_back(s, k):
 def _scripted_run(cfg, ticks, tilt_from=1000, tilt_to=1700, battery_lost=1800, tilt_deg=33.0,
                   foot_lost_from=None):
     """Arm, walk, a 33 deg tilt (a roof pitch beyond the rating), a foot that lands early
-    (ground higher), a lost battery reading, a failed leg: every branch that reads a
-    setting. ``tilt_deg`` 50: a support plane no roof has (sit down, in place).
+    (ground higher), a foot that finds no ground for a moment (it searches, the body leans
+    away), a lost battery reading, a failed leg: every branch that reads a setting.
+    ``tilt_deg`` 50: a support plane no roof has (sit down, in place).
     ``foot_lost_from``: from this tick foot 0 never touches (a search to the end of the
     leg's and the body's travel)."""
     import math
@@ -226,6 +227,8 @@ def _scripted_run(cfg, ticks, tilt_from=1000, tilt_to=1700, battery_lost=1800, t
         th = math.radians(tilt_deg) if tilt_from < k < tilt_to else 0.0
         u = gait.swing_progress(s.gp, s.gs)
         contacts = (u < 0) | (u > 0.7)            # swing feet touch down early
+        if 540 <= k < 580:
+            contacts[0] = u[0] < 0                # ... but foot 0 finds nothing: a search
         if foot_lost_from is not None and k >= foot_lost_from:
             contacts[0] = False
         smp = ctl.Sample(t=t, imu=ImuSample(t=t, accel=np.array([0.0, g * math.sin(th),
