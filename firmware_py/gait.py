@@ -413,7 +413,7 @@ def step(gp: GaitParams, gs: GaitState, vx_cmd: float, vy_cmd: float, wz_cmd: fl
             tau = _swing_window(i, f, swing, skip, lam, dlam, sw, dt, n[i], vx, vy, wz, t_st)
         elif lam + dlam >= 1.0 - _EPS:                 # stance window ends this tick
             if target_zero and (in_place or (not moving and _near(f, n[i], tol))):
-                skip[i] = True                         # stopping: already home, stay down
+                skip[i] = True                         # stopping: home (or in place): stay down
                 tau = dt
             else:
                 tau = ((1.0 - lam) / dlam if dlam > 0 else 1.0) * dt
