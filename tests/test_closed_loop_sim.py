@@ -233,14 +233,14 @@ def test_shift_overflow_keeps_more_margin_than_clip_on_a_6_12_roof(robot):
     assert low["shift"] > low["clip"] + 0.005
 
 
-def _eave_stop(cfg):
+def _eave_stop(cfg, seed=0):
     """Walk backward down a 2/12 roof toward the eave (a 1 m drop) with foot contact
     sensing and check the stop: fault ``foothold`` and no tilt fault, nothing fallen,
     torque on, the body above the roof with most feet on it, the gait frozen, and the
     probing foot never commanded where its leg cannot go."""
     from hexapod.firmware_py import kinematics
     from hexapod.sim_hal import make_terrain
-    sim = SimHal(cfg, terrain=make_terrain("pitch-2/12"), seed=0, realism=True,
+    sim = SimHal(cfg, terrain=make_terrain("pitch-2/12"), seed=seed, realism=True,
                  initial="standing")
     recs, steps = [], []
     hc = loop.HalController(sim.hal, cfg, lambda t: Command(vy=-0.1))
@@ -286,6 +286,17 @@ def test_with_the_ground_model_the_robot_stops_at_the_eave(robot):
     the model predicts the roof plane going on; the first foot that finds nothing there
     is a surprise, searched for and ``missing``: the same stop."""
     _eave_stop(robot.with_touchdown(enabled=True).with_ground_model(enabled=True))
+
+
+@pytest.mark.xfail(strict=True, reason="known bug, not fixed (issue 10's third round): "
+                   "with the ground model a rear foot lands on the roof's very edge line, the "
+                   "contact closes, it becomes support, slides off and the robot tips over the "
+                   "eave (seeds 2, 6, 19 of 0-19; touch-down alone stops cleanly); "
+                   "docs/results.md 'The eave with the ground model'")
+def test_with_the_ground_model_a_foot_on_the_edge_line_does_not_tip_it_over(robot):
+    """Seed 2 of the eave walk: the case to fix. Strict: once it passes, this marker goes
+    and the test stays."""
+    _eave_stop(robot.with_touchdown(enabled=True).with_ground_model(enabled=True), seed=2)
 
 
 def _model_walk(robot, terrain, seed=0):
