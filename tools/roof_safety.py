@@ -154,8 +154,8 @@ def _main(argv: Optional[List[str]] = None) -> int:
             for act in a.actions:
                 for seed in a.seeds:
                     rows.append(run_action(cfg, t, act, seed=seed))
-                if not a.json:
-                    print(json.dumps(rows[-1]), flush=True)
+                    if not a.json:
+                        print(json.dumps(rows[-1]), flush=True)
     else:
         for seed in a.seeds:
             for case in SLIP_CASES:
