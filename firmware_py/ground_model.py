@@ -177,21 +177,23 @@ class GroundModel:
         self.facets: List[Facet] = []
         self.added = 0                         # evidence points taken
         self.rejected = 0                      # points overwritten by newer ones nearby
-        self._shape_cache: Optional[np.ndarray] = None
-        self._member_cache: Optional[np.ndarray] = None
-        self._crease_cache: Optional[float] = None
-        # the facets' planes and their points in facet order, for ``height`` (cached with
-        # the shapes: until the model changes)
-        self._query_cache: Optional[tuple] = None
-        self._group_cache: Optional[tuple] = None      # (``_groups``)
+        # what is derived from the points and planes, until the model changes (_changed)
+        self._shape_cache: Optional[np.ndarray] = None     # (_shapes)
+        self._member_cache: Optional[np.ndarray] = None    # (_members)
+        self._crease_cache: Optional[float] = None         # (crease)
+        self._query_cache: Optional[tuple] = None          # (_queries, for height)
+        self._group_cache: Optional[tuple] = None          # (_groups)
+
+    def _changed(self) -> None:
+        """The points or planes changed: every cache derived from them is stale."""
+        self._shape_cache = self._member_cache = self._crease_cache = None
+        self._query_cache = self._group_cache = None
 
     def copy(self) -> "GroundModel":
         c = GroundModel(self.p)
         c.pts, c.facet_of = self.pts.copy(), self.facet_of.copy()
         c.facets = [f.copy() for f in self.facets]
         c.added, c.rejected = self.added, self.rejected
-        c._shape_cache = c._member_cache = c._crease_cache = c._query_cache = None
-        c._group_cache = None
         return c
 
     @property
@@ -290,8 +292,7 @@ class GroundModel:
         facets that lost points (the others' fits do not change)."""
         lost = set(self.facet_of[~keep].tolist())
         self.pts, self.facet_of = self.pts[keep], self.facet_of[keep]
-        self._shape_cache = self._member_cache = self._crease_cache = None
-        self._query_cache = self._group_cache = None
+        self._changed()
         used = sorted(set(self.facet_of.tolist()))
         if len(used) != len(self.facets):
             remap = {k: n for n, k in enumerate(used)}
@@ -315,8 +316,7 @@ class GroundModel:
     def _refit(self, k: int) -> None:
         """Facet ``k``'s plane from its running sums (``Facet.fit``: ``_fit``'s least
         squares, incrementally)."""
-        self._shape_cache = self._member_cache = self._crease_cache = None
-        self._query_cache = self._group_cache = None
+        self._changed()
         f = self.facets[k]
         f.coef = f.fit(self.p.prior_weight * _PRIOR_LEVER)
 

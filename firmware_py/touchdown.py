@@ -306,7 +306,7 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
             dz[i] = min(ts.last[i], tp.max_rise)
             ts.landed[i] = True
         elif ts.searching[i]:
-            _search(tp, ts, i, legs, swing_u, feet[i], nominal_z[i], step_v, reach_ok)
+            _search(tp, ts, i, legs, swing_u, feet[i], nominal_z[i], step_v, dt, reach_ok)
         elif expect is not None:
             target = min(max(float(expect[i]), -tp.reach), tp.max_rise)
             want = swing_offset(float(ts.lift[i]), target, u, swing_shape[0],
@@ -480,8 +480,8 @@ def _plane_fit(neutral_xy: np.ndarray, fit: np.ndarray) -> np.ndarray:
 
 def _search(tp: TouchdownConfig, ts: TouchdownState, i: int, legs: np.ndarray,
             swing_u: np.ndarray, foot: np.ndarray, nominal_z: float, step_v: float,
-            reach_ok: Optional[Callable[[int, np.ndarray], bool]]) -> None:
-    """Lower searching foot ``i`` by ``step_v``. Where the leg cannot go (``reach`` below
+            dt: float, reach_ok: Optional[Callable[[int, np.ndarray], bool]]) -> None:
+    """Lower searching foot ``i`` by ``step_v`` (its ``dt`` at ``search_speed``). Where the leg cannot go (``reach`` below
     the stance plane, or ``reach_ok`` says no) the body is lowered instead (all feet on
     the ground shorten their legs: a pure translation, never a tilt toward the foot);
     deeper than ``max_depth`` below the feet on the ground, or with no body travel
@@ -503,7 +503,7 @@ def _search(tp: TouchdownConfig, ts: TouchdownState, i: int, legs: np.ndarray,
             # ``limit_wait`` (the robot still, the gait paused): the last millimetre
             # often comes as the body settles onto the feet that just went down (the
             # front foot over the crest of ridge-0/-30 touched 20 ms after its stop)
-            ts.limit_t[i] += step_v / tp.search_speed
+            ts.limit_t[i] += dt
             if ts.limit_t[i] >= tp.limit_wait - 1e-9:
                 ts.searching[i] = False
                 ts.missing[i] = True
