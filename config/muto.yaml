@@ -283,6 +283,15 @@ touchdown:
                           # inside -reach..max_rise
   limit_wait_s: 0.2       # a searching foot with no travel left (its leg and the body at
                           # their limits) waits this long for a contact before it is missing
+  hold_check_s: 0.2       # for this long after a foot's stance begins (it takes the load),
+                          # while another foot is in the air ...
+  hold_open_s: 0.17       # ... its contact open this long in all means it has no ground (a
+                          # foot on the very edge of an eave): it is missing, the feet in the
+                          # air go back down (fault foothold). 0 s check: off. A trade
+                          # (docs/results.md "The eave with the ground model"): 0.12 s also
+                          # stopped 3-4 of 10 climbs of ridge-30/0 (sim, FSR model), the
+                          # edge feet read open 0.17-0.2 s. VERIFY ON ROBOT with its sensors
+  back_speed_mps: 0.3     # the feet in the air then go down this fast (to ground they left)
   on_missing: stop        # stop | continue: walk on with a foot that found no ground
   fault_ticks: 5          # contact reads failing this many ticks in a row: fault "contacts"
 

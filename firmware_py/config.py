@@ -300,6 +300,9 @@ class TouchdownConfig:
     level_to_probe: bool = setting("level_to_probe", Bool(), False)
     range_margin: float = setting("range_margin_mm", Num(lo=0, hi=50), 5.0, scale=MM)
     limit_wait: float = setting("limit_wait_s", Num(lo=0, hi=1), 0.2)
+    hold_check: float = setting("hold_check_s", Num(lo=0, hi=2), 0.2)
+    hold_open: float = setting("hold_open_s", Num(gt=0, hi=2), 0.17)
+    back_speed: float = setting("back_speed_mps", Num(gt=0, hi=2), 0.3)
     fault_ticks: int = setting("fault_ticks", Int(lo=1, hi=100000), 5)
 
 

@@ -201,9 +201,15 @@ def touchdown_place(s: "ControllerState", feet: np.ndarray, stance: np.ndarray,
                                     level_ahead=_lean_ahead(s))
     latched = s.sup.latched
     if tp.stop_on_missing and any_set(td.missing) and "foothold" not in latched:
-        s.sup.latch("foothold", "no ground under foot %s within %.0f mm below the others"
-                    % (", ".join(str(i) for i in np.flatnonzero(td.missing)),
-                       tp.max_depth * 1e3))
+        if any_set(td.lost):
+            s.sup.latch("foothold", "foot %s lost its ground as it took the load (contact "
+                        "open %.0f ms in its first %.0f ms of stance: a roof edge?)"
+                        % (", ".join(str(i) for i in np.flatnonzero(td.lost)),
+                           tp.hold_open * 1e3, tp.hold_check * 1e3))
+        else:
+            s.sup.latch("foothold", "no ground under foot %s within %.0f mm below the others"
+                        % (", ".join(str(i) for i in np.flatnonzero(td.missing)),
+                           tp.max_depth * 1e3))
     if "contacts" not in latched:
         if td.bad_reads >= tp.fault_ticks:
             s.sup.latch("contacts", "foot contact sensors: %d reads in a row failed"

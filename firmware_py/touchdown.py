@@ -37,6 +37,12 @@ the foot last found it.
 * Stance: the foot keeps its offset, contact or not (a foot unloads when the
   body starts to tip; lowering it after the ground then would push the body
   over further).
+* Hold check: in the first ``hold_check`` s of its stance, while another foot
+  is in the air (the robot relies on it), a foot whose contact reads open
+  ``hold_open`` s in all has no ground: it touched the very edge of the roof
+  and is off it as it takes the load. It is ``lost`` (missing), the gait
+  freezes, the feet in the air go back down (``back_speed``) and the walk stops
+  (``foothold``), leaning away from it.
 * Leaning away: while a foot probes (in proportion to how deep it is below
   where it expected the ground) or has found nothing, the body shifts up to
   ``retreat`` away from it (at ``search_speed``), so the CoG never heads for
@@ -102,7 +108,7 @@ class TouchdownState:
 
     __slots__ = ("dz", "offset", "shift", "landed", "searching", "missing", "was_swing",
                  "opened", "stuck", "last", "search_t", "bad_reads", "lift", "short", "expect",
-                 "limit_t")
+                 "limit_t", "stance_t", "open_t", "lost", "back")
 
     def __init__(self) -> None:
         self.dz = np.zeros(6)                   # m, ground under each foot vs nominal plane
@@ -121,6 +127,10 @@ class TouchdownState:
         self.short = np.zeros(6, bool)          # the ground model puts its ground beyond reach
         self.expect = np.full(6, np.nan)        # m, the foothold source's last expectation
         self.limit_t = np.zeros(6)              # s, a searching foot at the end of its travel
+        self.stance_t = np.full(6, np.inf)      # s since each foot's stance began (hold check)
+        self.open_t = np.zeros(6)               # s its contact has read open in a row since
+        self.lost = np.zeros(6, bool)           # missing: it lost its ground taking the load
+        self.back = np.zeros(6, bool)           # searching: back down after a foot was lost
 
     def copy(self) -> "TouchdownState":
         c = TouchdownState()
@@ -193,7 +203,7 @@ def _liftoff(ts: TouchdownState, swing_u: np.ndarray, legs: np.ndarray) -> None:
     new = swinging > ts.was_swing                     # (swinging & ~was_swing)
     if any_set(new):                                  # (most ticks: none)
         ts.landed[new] = ts.searching[new] = ts.missing[new] = ts.opened[new] = False
-        ts.short[new] = False
+        ts.short[new] = ts.lost[new] = ts.back[new] = False
         ts.lift[new] = ts.dz[new]
     ts.searching &= swinging                          # (searching[~swinging] = False)
     ts.was_swing[:] = swinging
@@ -218,7 +228,7 @@ def stop_search(ts: TouchdownState) -> None:
 def clear_missing(ts: TouchdownState) -> None:
     """The operator's reset: forget which feet found nothing (they count as down)."""
     ts.landed |= ts.missing
-    ts.missing[:] = False
+    ts.missing[:] = ts.lost[:] = False
     ts.searching[:] = False
     ts.stuck[:] = False
 
@@ -258,6 +268,9 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
     """
     if not tp.enabled:
         return np.array(feet, float), (swing_u < 0.0) & legs
+    began = ts.was_swing & (swing_u < 0.0)            # (before _liftoff updates was_swing)
+    if any_set(began):
+        ts.stance_t[began] = ts.open_t[began] = 0.0
     _liftoff(ts, swing_u, legs)
     ts.expect[:] = np.nan if expect is None else expect
     if contacts is None:
@@ -272,6 +285,8 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
     # (the inputs as Python values: the loop reads them per foot)
     c = np.asarray(contacts, bool).tolist()
     walking, progress = legs.tolist(), swing_u.tolist()
+    # the hold check counts while the robot relies on its stance feet: a foot in the air
+    relied = tp.stop_on_missing and any_set(legs & (swing_u >= 0.0) & ~ts.landed)
     dz = ts.dz
     step_v = tp.search_speed * dt
     for i in range(6):
@@ -279,13 +294,7 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
             continue
         u = progress[i]
         if u < 0.0:
-            # stance: keep the ground it found. A stance foot that reads no contact is
-            # NOT lowered after the ground: a foot unloads when the body starts to tip,
-            # and extending it then pushes the body over further (tried: it tipped the
-            # robot off the eave, docs/results.md).
-            if c[i] and (ts.missing[i] or ts.short[i]):   # it has ground again (set down)
-                ts.missing[i] = ts.short[i] = False
-                ts.landed[i] = True
+            _stance(tp, ts, i, c[i], relied, legs, swing_u, dt)
             continue
         if not c[i]:
             ts.opened[i] = True
@@ -306,13 +315,15 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
             dz[i] = min(ts.last[i], tp.max_rise)
             ts.landed[i] = True
         elif ts.searching[i]:
-            _search(tp, ts, i, legs, swing_u, feet[i], nominal_z[i], step_v, dt, reach_ok)
+            _search(tp, ts, i, legs, swing_u, feet[i], nominal_z[i],
+                    tp.back_speed * dt if ts.back[i] else step_v, dt, reach_ok)
         elif expect is not None:
             target = min(max(float(expect[i]), -tp.reach), tp.max_rise)
             want = swing_offset(float(ts.lift[i]), target, u, swing_shape[0],
                                 swing_shape[1])
             step = swing_shape[2] * dt                # an expectation that jumps (the
             dz[i] += min(step, max(-step, want - dz[i]))    # model learnt): no jump
+    ts.stance_t += dt
     _time_searches(tp, ts, dt)
     stop = tp.stop_on_missing and any_set(ts.missing)
     rate = tp.level_rate if level_rate is None else level_rate
@@ -323,6 +334,50 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
     out = compose(ts, feet, swing_u, nominal_z, legs)
     ts.last[:] = out[:, 2] - nominal_z
     return out, support_mask(tp, ts, swing_u, legs)
+
+
+def _stance(tp: TouchdownConfig, ts: TouchdownState, i: int, contact: bool, relied: bool,
+            legs: np.ndarray, swing_u: np.ndarray, dt: float) -> None:
+    """Stance foot ``i``: it keeps the ground it found. A stance foot that reads no
+    contact is NOT lowered after the ground: a foot unloads when the body starts to tip,
+    and extending it then pushes the body over further (tried: it tipped the robot off
+    the eave, docs/results.md). A missing one that touches again is back (not a lost
+    one); early in the stance, while ``relied`` on, the hold check."""
+    if contact and (ts.missing[i] and not ts.lost[i] or ts.short[i]):
+        ts.missing[i] = ts.short[i] = False           # it has ground again (set down)
+        ts.landed[i] = True
+    elif relied and ts.stance_t[i] < tp.hold_check and not ts.missing[i] \
+            and not ts.short[i]:
+        _check_hold(tp, ts, i, contact, legs, swing_u, dt)
+
+
+def _check_hold(tp: TouchdownConfig, ts: TouchdownState, i: int, contact: bool,
+                legs: np.ndarray, swing_u: np.ndarray, dt: float) -> None:
+    """The hold check of stance foot ``i`` in the first ``hold_check`` s of its stance,
+    as it takes the load (in a tripod: the other set lifts), counted while a foot is in
+    the air. A contact that reads open ``hold_open`` s in all there is no ground: the foot touched the very edge of the
+    roof (the sphere on the eave's edge line, closed for a moment, then off it; traced
+    in the sim, docs/results.md "The eave with the ground model"). It is ``lost``
+    (missing, and it stays so when it touches again: an edge that flickers is no
+    foothold), so the gait freezes and the walk stops (``foothold``), and every foot in
+    the air goes back down to search for the ground it left: the robot ends on the
+    five feet that hold, leaning away from the lost one. A foot that holds reads
+    open for moments while it loads (with the sim's FSR model up to 80 % of the first
+    0.2 s climbing a 30 deg face: ``hold_open`` is a trade, docs/results.md); standing still
+    (nothing in the air) it is not counted: six loaded feet share the weight and an
+    FSR reads open at the end of a walk. A read that failed (``contacts`` None) does
+    not get here."""
+    if contact:
+        return
+    ts.open_t[i] += dt
+    if ts.open_t[i] < tp.hold_open - 1e-9:
+        return
+    ts.missing[i] = ts.lost[i] = True
+    ts.landed[i] = False
+    down = legs & (swing_u >= 0.0) & ~ts.landed & ~ts.missing & ~ts.searching & ~ts.short
+    if any_set(down):
+        ts.searching[down] = ts.back[down] = True
+        ts.search_t[down] = ts.limit_t[down] = 0.0
 
 
 def swing_offset(lift: float, expect: float, u: float, rise_until: float,

@@ -265,6 +265,7 @@ def _eave_stop(cfg, seed=0):
     # the probing foot never went where its leg cannot (review: IK-clamped targets
     # jumped 5-15 mm per tick there); a plain walk moves a foot <= ~3 mm per tick
     assert max(steps) < 0.005, max(steps)
+    return hc
 
 
 def test_with_foot_contact_sensing_the_robot_stops_at_the_eave(robot):
@@ -288,15 +289,26 @@ def test_with_the_ground_model_the_robot_stops_at_the_eave(robot):
     _eave_stop(robot.with_touchdown(enabled=True).with_ground_model(enabled=True))
 
 
-@pytest.mark.xfail(strict=True, reason="known bug, not fixed (issue 10's third round): "
-                   "with the ground model a rear foot lands on the roof's very edge line, the "
-                   "contact closes, it becomes support, slides off and the robot tips over the "
-                   "eave (seeds 2, 6, 19 of 0-19; touch-down alone stops cleanly); "
-                   "docs/results.md 'The eave with the ground model'")
 def test_with_the_ground_model_a_foot_on_the_edge_line_does_not_tip_it_over(robot):
-    """Seed 2 of the eave walk: the case to fix. Strict: once it passes, this marker goes
-    and the test stays."""
-    _eave_stop(robot.with_touchdown(enabled=True).with_ground_model(enabled=True), seed=2)
+    """Seed 2 of the eave walk (it tipped over the edge before the hold check): a rear
+    foot lands with its sphere on the roof's very edge line, the contact closes, then
+    reads open as the foot takes the load. The hold check (``touchdown.hold_check_s``)
+    finds it lost, the feet in the air go back down, and the walk stops: the same clean
+    stop as a foot that finds nothing."""
+    hc = _eave_stop(robot.with_touchdown(enabled=True).with_ground_model(enabled=True),
+                    seed=2)
+    assert hc.state.td.lost.any()
+
+
+@pytest.mark.xfail(strict=True, reason="known bug, not fixed: a rear foot finds the eave's "
+                   "edge line by its search and holds the load there for 0.2 s (past the hold "
+                   "check), then slides off with the other tripod in the air; the robot tips "
+                   "over the eave (seed 6 of 0-19 with the ground model); docs/results.md "
+                   "'The eave with the ground model'")
+def test_with_the_ground_model_a_foot_that_holds_on_the_edge_line_does_not_tip_it_over(robot):
+    """Seed 6 of the eave walk: the case still to fix. Strict: once it passes, this
+    marker goes and the test stays."""
+    _eave_stop(robot.with_touchdown(enabled=True).with_ground_model(enabled=True), seed=6)
 
 
 def _model_walk(robot, terrain, seed=0):

@@ -209,13 +209,14 @@ def _read_back(s, k):
 
 
 def _scripted_run(cfg, ticks, tilt_from=1000, tilt_to=1700, battery_lost=1800, tilt_deg=33.0,
-                  foot_lost_from=None):
+                  foot_lost_from=None, foot_edge_from=None):
     """Arm, walk, a 33 deg tilt (a roof pitch beyond the rating), a foot that lands early
     (ground higher), a foot that finds no ground for a moment (it searches, the body leans
     away), a lost battery reading, a failed leg: every branch that reads a setting.
     ``tilt_deg`` 50: a support plane no roof has (sit down, in place).
     ``foot_lost_from``: from this tick foot 0 never touches (a search to the end of the
-    leg's and the body's travel)."""
+    leg's and the body's travel). ``foot_edge_from``: from this tick foot 0 touches down
+    but reads open in stance (an edge line: lost, the feet in the air go back down)."""
     import math
     from hexapod.firmware_py import controller as ctl, gait
     from hexapod.firmware_py.commands import Command
@@ -230,6 +231,8 @@ def _scripted_run(cfg, ticks, tilt_from=1000, tilt_to=1700, battery_lost=1800, t
         if 540 <= k < 580:
             contacts[0] = u[0] < 0                # ... but foot 0 finds nothing: a search
         if foot_lost_from is not None and k >= foot_lost_from:
+            contacts[0] = False
+        if foot_edge_from is not None and k >= foot_edge_from and u[0] < 0:
             contacts[0] = False
         smp = ctl.Sample(t=t, imu=ImuSample(t=t, accel=np.array([0.0, g * math.sin(th),
                                                                  g * math.cos(th)]),
@@ -260,6 +263,7 @@ def test_every_controller_setting_is_read_when_the_controller_runs():
     # no ground under foot 0, deeper than the leg and the body can go (max_depth beyond)
     _scripted_run(_recording(base.with_touchdown(enabled=True, max_depth=0.1), log), 1000,
                   foot_lost_from=600)
+    _scripted_run(_recording(base.with_touchdown(enabled=True), log), 1000, foot_edge_from=600)
     hc = loop.HalController(fake_hal(initial=np.zeros((6, 3))), _recording(base, log),
                             lambda t: None)
     hc.tick(0.0, 0.01)

@@ -385,6 +385,103 @@ def test_a_stuck_closed_switch_is_a_fault_not_a_ratchet(gp):
     assert np.abs(w.ts.dz).max() < 3 * MM
 
 
+class EdgeWorld(World):
+    """``World`` where foot 0's contact reads open in stance from tick ``open_from`` (of
+    its stance) for ``open_for`` ticks: a foot on the roof's very edge line (closed at the
+    touch-down, off it as it takes the load) or, short, one that settles."""
+
+    def __init__(self, gp, tp, open_from=2, open_for=1000, stance=1):
+        super().__init__(gp, tp, np.zeros(6))
+        self.open_from, self.open_for, self.stance, self.k, self.n = \
+            open_from, open_for, stance, 0, 0
+
+    def tick(self):
+        u_before = gait.swing_progress(self.gp, self.gs)[0]
+        r = super().tick()
+        if r["u"][0] < 0.0:
+            if u_before >= 0.0:
+                self.n += 1                           # foot 0's n-th stance begins
+                self.k = 0
+            self.k += 1
+            if self.n == self.stance and self.open_from <= self.k < self.open_from + self.open_for:
+                self.contacts[0] = False
+        return r
+
+
+def test_a_foot_that_loses_its_contact_as_it_takes_the_load_is_lost(gp):
+    """The eave's edge line (docs/results.md "The eave with the ground model"): a foot
+    whose contact closed at the touch-down and reads open ``hold_open`` s in a row in the
+    first ``hold_check`` s of its stance has no ground. It is missing (lost), the gait
+    freezes, the feet in the air go back down at ``back_speed`` and land, and the robot
+    stands on the other five, leaning away from it."""
+    tp = params()
+    w = EdgeWorld(gp, tp).run(400)
+    ts = w.ts
+    assert ts.missing[0] and ts.lost[0]
+    lost_at = next(i for i, r in enumerate(w.log) if not r["support"][0] and r["u"][0] < 0.0)
+    began = max(i for i in range(1, lost_at + 1)
+                if w.log[i]["u"][0] < 0.0 <= w.log[i - 1]["u"][0])
+    assert (lost_at - began) * DT == pytest.approx(tp.hold_open, abs=3 * DT)
+    assert w.log[lost_at]["hold"] or w.log[lost_at + 1]["hold"]
+    tail = w.log[-50:]
+    assert all(r["hold"] for r in tail) and len({r["phase"] for r in tail}) == 1
+    assert all(not r["support"][0] and r["support"][1:].all() for r in tail)
+    # the feet that were in the air when it was lost went down again, fast, to the
+    # ground they had left (this world's ground: the stance plane)
+    air = ~w.log[lost_at]["support"] & (w.log[lost_at]["u"] >= 0.0)
+    air[0] = False
+    assert air.any()
+    z0 = w.log[lost_at]["z"][air] - gp.neutral[air, 2]
+    down = next(i for i in range(lost_at, len(w.log)) if w.log[i]["support"][air].all())
+    assert (down - lost_at) * DT <= z0.max() / tp.back_speed + 3 * DT
+    assert np.abs(ts.dz[1:]).max() < 3 * MM
+    away = ts.shift @ gp.neutral[0, :2] / np.linalg.norm(gp.neutral[0, :2])
+    assert away == pytest.approx(tp.retreat, rel=1e-6)
+    # an edge that flickers is no foothold: a contact now does not bring it back
+    w.contacts[0] = True
+    touchdown.update(tp, ts, gp.neutral.copy(), np.full(6, -1.0), gp.neutral[:, 2],
+                     gp.neutral[:, :2], w.legs, np.ones(6, bool), DT)
+    assert ts.missing[0]
+    touchdown.clear_missing(ts)                       # the operator's reset
+    assert not ts.missing.any() and not ts.lost.any()
+
+
+@pytest.mark.parametrize("open_from, open_for", [
+    (2, 8),                    # a short open read as the foot loads: it settles
+    (25, 1000),                # open only after the check window: unloading, not lost
+])
+def test_a_foot_that_holds_its_load_is_not_lost(gp, open_from, open_for):
+    """Open for less than ``hold_open`` early in the stance, or open only after
+    ``hold_check`` (a foot unloads when the body leans): no stop, it stays support."""
+    tp = params()
+    assert open_for * DT < tp.hold_open or open_from * DT > tp.hold_check
+    w = EdgeWorld(gp, tp, open_from=open_from, open_for=open_for).run(300)
+    assert not w.ts.missing.any() and not w.ts.lost.any()
+    assert not any(r["hold"] and not r["support"][0] and r["u"][0] < 0 for r in w.log)
+
+
+def test_the_hold_check_off_and_walking_on_keep_the_foot(gp):
+    """``hold_check_s: 0`` turns the check off; ``on_missing: continue`` has no edge stop
+    at all."""
+    for tp in (params(hold_check=0.0), params(stop_on_missing=False)):
+        w = EdgeWorld(gp, tp).run(300)
+        assert not w.ts.missing.any()
+
+
+def test_controller_names_a_foot_lost_as_it_took_the_load(robot):
+    """The fault names the lost foot and why (an edge that held a moment)."""
+    def contacts(s):
+        u = gait.swing_progress(s.gp, s.gs)
+        c = np.ones(6, bool)
+        began = s.td.stance_t[0] < 1.0
+        c[0] = not (u[0] < 0.0 and began and s.td.stance_t[0] > 0.02)
+        return c
+    s, recs = _walking_driver(robot, contacts, 700)
+    faults = [r for r in recs if "foothold" in r.faults]
+    assert faults and faults[-1].action == "hold" and s.td.lost[0]
+    assert "foot 0 lost its ground" in s.sup.latched["foothold"]
+
+
 def test_a_missing_stance_foot_that_touches_again_is_back(gp):
     """Found by review: 'missing' never cleared, so a robot lifted and set down again
     stayed faulted. A stance foot that reads contact again is back; one that does not
