@@ -128,7 +128,7 @@ class TouchdownState:
         self.expect = np.full(6, np.nan)        # m, the foothold source's last expectation
         self.limit_t = np.zeros(6)              # s, a searching foot at the end of its travel
         self.stance_t = np.full(6, np.inf)      # s since each foot's stance began (hold check)
-        self.open_t = np.zeros(6)               # s its contact has read open in a row since
+        self.open_t = np.zeros(6)               # s its contact read open in that check, in all
         self.lost = np.zeros(6, bool)           # missing: it lost its ground taking the load
         self.back = np.zeros(6, bool)           # searching: back down after a foot was lost
 
@@ -355,17 +355,18 @@ def _check_hold(tp: TouchdownConfig, ts: TouchdownState, i: int, contact: bool,
                 legs: np.ndarray, swing_u: np.ndarray, dt: float) -> None:
     """The hold check of stance foot ``i`` in the first ``hold_check`` s of its stance,
     as it takes the load (in a tripod: the other set lifts), counted while a foot is in
-    the air. A contact that reads open ``hold_open`` s in all there is no ground: the foot touched the very edge of the
-    roof (the sphere on the eave's edge line, closed for a moment, then off it; traced
-    in the sim, docs/results.md "The eave with the ground model"). It is ``lost``
+    the air. A contact that reads open ``hold_open`` s in all there is no ground: the
+    foot touched the very edge of the roof (the sphere on the eave's edge line, closed
+    for a moment, then off it; traced in the sim, docs/results.md "The eave with the
+    ground model"). It is ``lost``
     (missing, and it stays so when it touches again: an edge that flickers is no
     foothold), so the gait freezes and the walk stops (``foothold``), and every foot in
     the air goes back down to search for the ground it left: the robot ends on the
     five feet that hold, leaning away from the lost one. A foot that holds reads
     open for moments while it loads (with the sim's FSR model up to 80 % of the first
-    0.2 s climbing a 30 deg face: ``hold_open`` is a trade, docs/results.md); standing still
-    (nothing in the air) it is not counted: six loaded feet share the weight and an
-    FSR reads open at the end of a walk. A read that failed (``contacts`` None) does
+    0.2 s climbing a 30 deg face: ``hold_open`` is a trade, docs/results.md); standing
+    still (nothing in the air) it is not counted: six loaded feet share the weight and
+    an FSR reads open at the end of a walk. A read that failed (``contacts`` None) does
     not get here."""
     if contact:
         return
