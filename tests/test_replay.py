@@ -80,3 +80,21 @@ def test_replay_cli_and_a_log_without_inputs(robot, tmp_path, capsys):
     bare.write_text(json.dumps({"kind": "header"}) + "\n" + json.dumps({"state": "ready"}) + "\n")
     assert cli.main(["replay", str(bare)]) == 2
     assert "no replayable ticks" in capsys.readouterr().err
+
+
+def test_replay_tallies_the_touchdown_hold_check(robot, tmp_path):
+    """With touch-down on, replay reports the hold check's windows: how long the contacts
+    of feet that took the load read open, against ``hold_open_s`` (what to set it by
+    from a walk recorded with the robot's own sensors). Contacts that flicker open one
+    read in three come close; none is lost. Without touch-down there is no tally."""
+    cfg = robot.with_touchdown(enabled=True)
+    rng = np.random.default_rng(11)
+    path = str(tmp_path / "run.jsonl")
+    _record_run(cfg, path, seconds=6.0, contacts=lambda t: rng.random(6) < 0.67)
+    _, recs = read_log(path)
+    rep = replay(cfg, recs)
+    hc = rep["hold_check"]
+    assert hc["windows"] >= 12 and hc["hold_open_s"] == cfg.touchdown.hold_open
+    assert 0.0 < hc["open_s_p99"] <= hc["open_s_max"] < cfg.touchdown.hold_open
+    assert hc["lost"] == 0
+    assert replay(robot, recs)["hold_check"] is None

@@ -12,7 +12,11 @@ recorded inputs, tick by tick, with no HAL at all:
 * ``--controller baseline`` / ``--swing semicircle`` / ``--config other.yaml``:
   what a changed controller would have commanded from the very same sensor
   data recorded on the robot (reported as the difference in joint targets,
-  compensation angles and stability margin).
+  compensation angles and stability margin);
+* with touch-down on, the tally of its hold check (``touchdown.hold_check_s``):
+  how long the contacts of feet that took the load read open in each check
+  window, against ``hold_open_s`` -- the numbers to set it by from a walk
+  recorded with the robot's own foot sensors (its default is the simulator's).
 
 This is open-loop replay: the recorded sensor data do not react to the new
 commands. ``--sim`` is the closed loop: the recorded operator commands are
@@ -43,6 +47,7 @@ def replay(cfg, records: List[Dict[str, Any]], controller: Optional[str] = None,
     comp = []
     margins = []
     prev_cmd, prev_dict = None, None
+    tally = _HoldTally(cfg.touchdown)
     for k, rec in enumerate(usable):
         d = rec["input"]
         # the loop hands the controller the same Command object until the source
@@ -53,6 +58,7 @@ def replay(cfg, records: List[Dict[str, Any]], controller: Optional[str] = None,
             cmd = input_command(d["cmd"])
         prev_cmd, prev_dict = cmd, d["cmd"]
         out = ctl.step(s, input_sample(d), cmd, d["dt"])
+        tally.after(s.td)
         diff = float(np.abs(out.targets - np.asarray(rec["targets"], float)).max())
         if diff > worst:
             worst, worst_tick = diff, k
@@ -77,7 +83,40 @@ def replay(cfg, records: List[Dict[str, Any]], controller: Optional[str] = None,
         if comp_a.size else 0.0,
         "margin_min_mm": {"replayed": round(float(m[:, 0].min()) * 1e3, 2),
                           "recorded": round(float(m[:, 1].min()) * 1e3, 2)} if m.size else None,
+        "hold_check": tally.report(),
     }
+
+
+class _HoldTally:
+    """The touch-down hold check's windows as the replayed controller ran them: for
+    each foot whose check window (``hold_check_s`` into its stance) ended, the time its
+    contact read open in it (counted while a foot was in the air), and the feet it
+    found lost."""
+
+    def __init__(self, tp) -> None:
+        self.tp = tp
+        self.prev_t = np.full(6, np.inf)
+        self.prev_lost = np.zeros(6, bool)
+        self.open: List[float] = []
+        self.lost = 0
+
+    def after(self, td) -> None:
+        if not self.tp.enabled or self.tp.hold_check <= 0.0:
+            return
+        ended = (self.prev_t < self.tp.hold_check) & (td.stance_t >= self.tp.hold_check)
+        self.open.extend(float(v) for v in td.open_t[ended & ~td.lost])
+        self.lost += int((td.lost & ~self.prev_lost).sum())
+        self.prev_t = td.stance_t.copy()
+        self.prev_lost = td.lost.copy()
+
+    def report(self) -> Optional[Dict[str, Any]]:
+        if not self.tp.enabled or self.tp.hold_check <= 0.0:
+            return None
+        o = np.array(self.open)
+        return {"windows": len(self.open), "lost": self.lost,
+                "hold_open_s": self.tp.hold_open, "hold_check_s": self.tp.hold_check,
+                "open_s_max": round(float(o.max()), 3) if o.size else None,
+                "open_s_p99": round(float(np.percentile(o, 99)), 3) if o.size else None}
 
 
 def register(sub) -> None:
@@ -145,6 +184,12 @@ def run(args) -> int:
         if rep["margin_min_mm"]:
             print("  minimum stability margin: recorded %.1f mm, replayed %.1f mm"
                   % (rep["margin_min_mm"]["recorded"], rep["margin_min_mm"]["replayed"]))
+        hc = rep["hold_check"]
+        if hc and hc["windows"]:
+            print("  touch-down hold check: %d stance windows, contact open at most %.2f s "
+                  "(p99 %.2f) of the %.2f s allowed in %.2f s; %d feet lost"
+                  % (hc["windows"], hc["open_s_max"], hc["open_s_p99"], hc["hold_open_s"],
+                     hc["hold_check_s"], hc["lost"]))
     return 0
 
 
