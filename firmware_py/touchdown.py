@@ -37,8 +37,8 @@ the foot last found it.
 * Stance: the foot keeps its offset, contact or not (a foot unloads when the
   body starts to tip; lowering it after the ground then would push the body
   over further).
-* Hold check: in the first ``hold_check`` s of its stance, while another foot
-  is in the air (the robot relies on it), a foot whose contact reads open
+* Hold check: in the first ``hold_check`` s of its stance, while three or fewer
+  feet are on the ground (the robot relies on each), a foot whose contact reads open
   ``hold_open`` s in all has no ground: it touched the very edge of the roof
   and is off it as it takes the load. It is ``lost`` (missing), the gait
   freezes, the feet in the air go back down (``back_speed``) and the walk stops
@@ -285,8 +285,9 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
     # (the inputs as Python values: the loop reads them per foot)
     c = np.asarray(contacts, bool).tolist()
     walking, progress = legs.tolist(), swing_u.tolist()
-    # the hold check counts while the robot relies on its stance feet: a foot in the air
-    relied = tp.stop_on_missing and any_set(legs & (swing_u >= 0.0) & ~ts.landed)
+    # the hold check counts while the robot relies on its stance feet: three or fewer on
+    # the ground (a tripod's other set in the air; not a ripple or a wave, not standing)
+    relied = tp.stop_on_missing and count(support_mask(tp, ts, swing_u, legs)) <= 3
     dz = ts.dz
     step_v = tp.search_speed * dt
     for i in range(6):
@@ -354,8 +355,9 @@ def _stance(tp: TouchdownConfig, ts: TouchdownState, i: int, contact: bool, reli
 def _check_hold(tp: TouchdownConfig, ts: TouchdownState, i: int, contact: bool,
                 legs: np.ndarray, swing_u: np.ndarray, dt: float) -> None:
     """The hold check of stance foot ``i`` in the first ``hold_check`` s of its stance,
-    as it takes the load (in a tripod: the other set lifts), counted while a foot is in
-    the air. A contact that reads open ``hold_open`` s in all there is no ground: the
+    as it takes the load (in a tripod: the other set lifts), counted while three or fewer
+    feet are on the ground. A contact that reads open ``hold_open`` s in all there is no
+    ground: the
     foot touched the very edge of the roof (the sphere on the eave's edge line, closed
     for a moment, then off it; traced in the sim, docs/results.md "The eave with the
     ground model"). It is ``lost``
@@ -364,10 +366,11 @@ def _check_hold(tp: TouchdownConfig, ts: TouchdownState, i: int, contact: bool,
     the air goes back down to search for the ground it left: the robot ends on the
     five feet that hold, leaning away from the lost one. A foot that holds reads
     open for moments while it loads (with the sim's FSR model up to 80 % of the first
-    0.2 s climbing a 30 deg face: ``hold_open`` is a trade, docs/results.md); standing
-    still (nothing in the air) it is not counted: six loaded feet share the weight and
-    an FSR reads open at the end of a walk. A read that failed (``contacts`` None) does
-    not get here."""
+    0.2 s climbing a 30 deg face: ``hold_open`` is a trade, docs/results.md). With four
+    or more feet down it is not counted: standing (six feet share the weight, an FSR
+    reads open at the end of a walk) and in a ripple or a wave (4-5 feet down; the sim's
+    FSR then read open 0.17 s on a 4/12 and a 6/12 roof: false stops), where losing
+    one foot leaves three. A read that failed (``contacts`` None) does not get here."""
     if contact:
         return
     ts.open_t[i] += dt

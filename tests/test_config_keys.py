@@ -263,7 +263,8 @@ def test_every_controller_setting_is_read_when_the_controller_runs():
     # no ground under foot 0, deeper than the leg and the body can go (max_depth beyond)
     _scripted_run(_recording(base.with_touchdown(enabled=True, max_depth=0.1), log), 1000,
                   foot_lost_from=600)
-    _scripted_run(_recording(base.with_touchdown(enabled=True), log), 1000, foot_edge_from=600)
+    # (the five-leg switch comes ticks - 400 in: after foot 0 is lost, at ~680)
+    _scripted_run(_recording(base.with_touchdown(enabled=True), log), 1300, foot_edge_from=600)
     hc = loop.HalController(fake_hal(initial=np.zeros((6, 3))), _recording(base, log),
                             lambda t: None)
     hc.tick(0.0, 0.01)

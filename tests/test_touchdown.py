@@ -468,37 +468,41 @@ def test_the_hold_check_off_and_walking_on_keep_the_foot(gp):
         assert not w.ts.missing.any()
 
 
-def _hold_check_run(tp, gp, reads, air):
-    """Foot 0 just began its stance; ``reads[k]`` its contact at tick k; foot 1 in the air
-    (not landed) if ``air``, else every foot in stance. Returns the state after."""
+def _hold_check_run(tp, gp, reads, up):
+    """Foot 0 just began its stance; ``reads[k]`` its contact at tick k; the feet ``up``
+    in the air (not landed), the others in stance. Returns the state after."""
     ts = touchdown.TouchdownState()
     ts.landed[:] = True
     ts.stance_t[:] = 0.0
     u = np.full(6, -1.0)
-    if air:
-        u[1], ts.landed[1], ts.was_swing[1] = 0.3, False, True
+    for j in up:
+        u[j], ts.landed[j], ts.was_swing[j] = 0.3, False, True
     for c0 in reads:
         c = np.ones(6, bool)
-        c[0], c[1] = c0, False
+        c[list(up)] = False
+        c[0] = c0
         touchdown.update(tp, ts, gp.neutral.copy(), u, gp.neutral[:, 2], gp.neutral[:, :2],
                          np.ones(6, bool), c, DT)
     return ts
 
 
-def test_the_hold_check_counts_open_reads_in_all_while_a_foot_is_in_the_air(gp):
+def test_the_hold_check_counts_open_reads_in_all_while_the_robot_relies_on_the_foot(gp):
     """The check adds up the open reads (a contact that closes for a tick on the edge
-    line does not restart it) and counts only while the robot relies on the foot: with
-    every foot down (standing, the end of a walk) six feet share the weight and an FSR
-    reads open; that is no edge."""
+    line does not restart it) and counts only while the robot relies on the foot --
+    three or fewer feet on the ground, a tripod's other set in the air. With every foot
+    down (standing, the end of a walk) six feet share the weight and an FSR reads open;
+    in a ripple (two feet up) losing one foot leaves three: neither counts."""
     tp = params()
     n = int(round(tp.hold_check / DT))
     k = int(np.ceil(tp.hold_open / DT - 1e-9))
     flicker = [i % 6 == 5 for i in range(n)]           # closed one tick in six
     assert sum(not c for c in flicker) >= k
-    assert _hold_check_run(tp, gp, flicker, air=True).lost[0]
-    assert not _hold_check_run(tp, gp, flicker, air=False).missing.any()
+    tripod = (1, 3, 5)
+    assert _hold_check_run(tp, gp, flicker, tripod).lost[0]
+    assert not _hold_check_run(tp, gp, flicker, ()).missing.any()
+    assert not _hold_check_run(tp, gp, flicker, (1, 4)).missing.any()
     short = [False] * (k - 1) + [True] * 40             # one tick short of hold_open
-    assert not _hold_check_run(tp, gp, short, air=True).missing.any()
+    assert not _hold_check_run(tp, gp, short, tripod).missing.any()
 
 
 def test_controller_names_a_foot_lost_as_it_took_the_load(robot):
