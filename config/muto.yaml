@@ -284,7 +284,7 @@ touchdown:
   limit_wait_s: 0.2       # a searching foot with no travel left (its leg and the body at
                           # their limits) waits this long for a contact before it is missing
   hold_check_s: 0.2       # for this long after a foot's stance begins (it takes the load),
-                          # while another foot is in the air ...
+                          # while three or fewer feet are down (a tripod's other set up) ...
   hold_open_s: 0.17       # ... its contact open this long in all means it has no ground (a
                           # foot on the very edge of an eave): it is missing, the feet in the
                           # air go back down (fault foothold). 0 s check: off. A trade
