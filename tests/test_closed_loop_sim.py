@@ -346,3 +346,20 @@ def test_with_the_ground_model_the_valley_ends_in_a_clean_stop(robot):
     assert not r["fell"]
     if r["outcome"] == "faulted":
         assert {"foothold", "margin"} & set(r["faults"]), r["faults"]
+
+
+def test_the_hold_check_does_not_stop_a_wave_gait_on_fsr_feet(robot):
+    """Found while measuring the hold check: in a wave gait five feet share the weight
+    and the simulated FSR of a foot that holds reads open most of its first 0.2 s; the
+    check counted that (a foot was in the air) and stopped a walk up 4/12 on a foot it
+    called lost (6.4 s in, seed 1). It counts only with three or fewer feet down now."""
+    from hexapod.sim_hal import make_terrain
+    cfg = robot.with_touchdown(enabled=True).with_ground_model(enabled=True) \
+        .with_foot_sensors(kind="fsr")
+    sim = SimHal(cfg, terrain=make_terrain("pitch-4/12"), seed=1, realism=True,
+                 initial="standing", feet="fsr")
+    hc = loop.HalController(sim.hal, cfg, lambda t: Command(vy=0.05), gait_kind="wave")
+    loop.RateLoop(sim.hal.clock, cfg.dt).run(lambda now, dt: (hc.tick(now, dt), True)[1],
+                                             max_ticks=int(9.0 / cfg.dt))
+    assert hc.state.mode == "walking" and not hc.state.sup.latched, hc.state.sup.latched
+    assert sim.truth.body_position()[1] > 0.1                 # it walked up the roof
