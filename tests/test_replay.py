@@ -96,5 +96,11 @@ def test_replay_tallies_the_touchdown_hold_check(robot, tmp_path):
     hc = rep["hold_check"]
     assert hc["windows"] >= 12 and hc["hold_open_s"] == cfg.touchdown.hold_open
     assert 0.0 < hc["open_s_p99"] <= hc["open_s_max"] < cfg.touchdown.hold_open
-    assert hc["lost"] == 0
+    assert hc["would_be_lost"] == 0
     assert replay(robot, recs)["hold_check"] is None
+    # the same log against a tighter check: the tally is not cut short by it (its own
+    # controller never trips), and it says how many windows that check would stop on
+    tight = cfg.with_touchdown(hold_open=0.06)
+    ht = replay(tight, recs)["hold_check"]
+    assert ht["windows"] == hc["windows"] and ht["open_s_max"] == hc["open_s_max"]
+    assert ht["would_be_lost"] > 0

@@ -47,7 +47,7 @@ def replay(cfg, records: List[Dict[str, Any]], controller: Optional[str] = None,
     comp = []
     margins = []
     prev_cmd, prev_dict = None, None
-    tally = _HoldTally(cfg.touchdown)
+    tally = _HoldTally(cfg, controller, swing, gait_kind)
     for k, rec in enumerate(usable):
         d = rec["input"]
         # the loop hands the controller the same Command object until the source
@@ -58,7 +58,7 @@ def replay(cfg, records: List[Dict[str, Any]], controller: Optional[str] = None,
             cmd = input_command(d["cmd"])
         prev_cmd, prev_dict = cmd, d["cmd"]
         out = ctl.step(s, input_sample(d), cmd, d["dt"])
-        tally.after(s.td)
+        tally.step(d, cmd)
         diff = float(np.abs(out.targets - np.asarray(rec["targets"], float)).max())
         if diff > worst:
             worst, worst_tick = diff, k
@@ -88,33 +88,52 @@ def replay(cfg, records: List[Dict[str, Any]], controller: Optional[str] = None,
 
 
 class _HoldTally:
-    """The touch-down hold check's windows as the replayed controller ran them: for
-    each foot whose check window (``hold_check_s`` into its stance) ended, the time its
-    contact read open in it (counted while a foot was in the air), and the feet it
-    found lost."""
+    """The touch-down hold check's windows, from a second controller fed the same inputs
+    whose check can never trip (``hold_open`` beyond ``hold_check``): a loss would
+    freeze the replayed gait and end the windows there, and the tally would only ever
+    show open times below ``hold_open``. For each foot whose window (``hold_check_s``
+    into its stance) ended having counted (three or fewer feet down at some tick of
+    it), the time its contact read open; and how many of them reach ``hold_open``
+    (the feet the configured check finds lost)."""
 
-    def __init__(self, tp) -> None:
-        self.tp = tp
+    def __init__(self, cfg, controller, swing, gait_kind) -> None:
+        from hexapod.firmware_py import controller as ctl
+        self.tp = tp = cfg.touchdown
+        self.on = tp.enabled and tp.hold_check > 0.0
+        self.s = None
+        if self.on:
+            self.s = ctl.init_controller(cfg.with_touchdown(hold_open=tp.hold_check + 1.0),
+                                         controller, swing, gait_kind)
         self.prev_t = np.full(6, np.inf)
-        self.prev_lost = np.zeros(6, bool)
+        self.counted = np.zeros(6, bool)
         self.open: List[float] = []
-        self.lost = 0
 
-    def after(self, td) -> None:
-        if not self.tp.enabled or self.tp.hold_check <= 0.0:
+    def step(self, d: Dict[str, Any], cmd) -> None:
+        if not self.on:
             return
-        ended = (self.prev_t < self.tp.hold_check) & (td.stance_t >= self.tp.hold_check)
-        self.open.extend(float(v) for v in td.open_t[ended & ~td.lost])
-        self.lost += int((td.lost & ~self.prev_lost).sum())
+        from hexapod.firmware_py import controller as ctl, gait, touchdown
+        s, tp = self.s, self.tp
+        ctl.step(s, input_sample(d), cmd, d["dt"])
+        td = s.td
+        began = td.stance_t < self.prev_t                 # (a new stance: reset to 0)
+        self.counted[began] = False
+        win = td.stance_t < tp.hold_check
+        if win.any():
+            sup = touchdown.support_mask(tp, td, gait.swing_progress(s.gp, s.gs),
+                                         s.gp.walking_legs)
+            if int(sup.sum()) <= 3:
+                self.counted |= win
+        ended = (self.prev_t < tp.hold_check) & ~win & ~began & self.counted
+        self.open.extend(float(v) for v in td.open_t[ended])
         self.prev_t = td.stance_t.copy()
-        self.prev_lost = td.lost.copy()
 
     def report(self) -> Optional[Dict[str, Any]]:
-        if not self.tp.enabled or self.tp.hold_check <= 0.0:
+        if not self.on:
             return None
         o = np.array(self.open)
-        return {"windows": len(self.open), "lost": self.lost,
-                "hold_open_s": self.tp.hold_open, "hold_check_s": self.tp.hold_check,
+        return {"windows": len(self.open), "hold_open_s": self.tp.hold_open,
+                "hold_check_s": self.tp.hold_check,
+                "would_be_lost": int((o >= self.tp.hold_open - 1e-9).sum()),
                 "open_s_max": round(float(o.max()), 3) if o.size else None,
                 "open_s_p99": round(float(np.percentile(o, 99)), 3) if o.size else None}
 
@@ -187,9 +206,9 @@ def run(args) -> int:
         hc = rep["hold_check"]
         if hc and hc["windows"]:
             print("  touch-down hold check: %d stance windows, contact open at most %.2f s "
-                  "(p99 %.2f) of the %.2f s allowed in %.2f s; %d feet lost"
+                  "(p99 %.2f) of the %.2f s allowed in %.2f s; %d would stop the walk"
                   % (hc["windows"], hc["open_s_max"], hc["open_s_p99"], hc["hold_open_s"],
-                     hc["hold_check_s"], hc["lost"]))
+                     hc["hold_check_s"], hc["would_be_lost"]))
     return 0
 
 
