@@ -291,7 +291,9 @@ touchdown:
                           # (docs/results.md "The eave with the ground model"): 0.12 s also
                           # stopped 3-4 of 10 climbs of ridge-30/0 (sim, FSR model), the
                           # edge feet read open 0.17-0.2 s. VERIFY ON ROBOT with its sensors
-  back_speed_mps: 0.3     # the feet in the air then go down this fast (to ground they left)
+  back_speed_mps: 0.3     # the feet in the air then go straight down this fast, from where
+                          # their frozen swing left them (up to ~30 mm past their lift-off;
+                          # a foot that lands there is support with no hold check of its own)
   on_missing: stop        # stop | continue: walk on with a foot that found no ground
   fault_ticks: 5          # contact reads failing this many ticks in a row: fault "contacts"
 

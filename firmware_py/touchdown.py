@@ -75,7 +75,7 @@ the supervisor fault ``contacts`` (HOLD). A search ends as ``missing`` after
 ``max_search_time`` whatever the readings. A switch that never opened during
 a whole swing (stuck closed) is not believed -- the foot keeps its offset --
 and also latches ``contacts``. A missing stance foot that touches again is
-back; the operator's ``reset`` (accepted when ready or disarmed; from a
+back (not a ``lost`` one: the hold check); the operator's ``reset`` (accepted when ready or disarmed; from a
 ``foothold`` stop, which keeps the gait frozen, the way out is sit or
 disarm) forgets the missing flags. Sitting down stops any search and keeps
 the offsets (the per-foot cycle bookkeeping still runs, ``follow``); the
@@ -127,7 +127,7 @@ class TouchdownState:
         self.short = np.zeros(6, bool)          # the ground model puts its ground beyond reach
         self.expect = np.full(6, np.nan)        # m, the foothold source's last expectation
         self.limit_t = np.zeros(6)              # s, a searching foot at the end of its travel
-        self.stance_t = np.full(6, np.inf)      # s since each foot's stance began (hold check)
+        self.stance_t = np.full(6, np.inf)      # s of good reads since its stance began
         self.open_t = np.zeros(6)               # s its contact read open in that check, in all
         self.lost = np.zeros(6, bool)           # missing: it lost its ground taking the load
         self.back = np.zeros(6, bool)           # searching: back down after a foot was lost
@@ -355,22 +355,21 @@ def _stance(tp: TouchdownConfig, ts: TouchdownState, i: int, contact: bool, reli
 def _check_hold(tp: TouchdownConfig, ts: TouchdownState, i: int, contact: bool,
                 legs: np.ndarray, swing_u: np.ndarray, dt: float) -> None:
     """The hold check of stance foot ``i`` in the first ``hold_check`` s of its stance,
-    as it takes the load (in a tripod: the other set lifts), counted while three or fewer
-    feet are on the ground. A contact that reads open ``hold_open`` s in all there is no
-    ground: the
-    foot touched the very edge of the roof (the sphere on the eave's edge line, closed
-    for a moment, then off it; traced in the sim, docs/results.md "The eave with the
-    ground model"). It is ``lost``
-    (missing, and it stays so when it touches again: an edge that flickers is no
-    foothold), so the gait freezes and the walk stops (``foothold``), and every foot in
-    the air goes back down to search for the ground it left: the robot ends on the
-    five feet that hold, leaning away from the lost one. A foot that holds reads
-    open for moments while it loads (with the sim's FSR model up to 80 % of the first
-    0.2 s climbing a 30 deg face: ``hold_open`` is a trade, docs/results.md). With four
-    or more feet down it is not counted: standing (six feet share the weight, an FSR
-    reads open at the end of a walk) and in a ripple or a wave (4-5 feet down; the sim's
-    FSR then read open 0.17 s on a 4/12 and a 6/12 roof: false stops), where losing
-    one foot leaves three. A read that failed (``contacts`` None) does not get here."""
+    as it takes the load (in a tripod: the other set lifts), counted while three or
+    fewer feet are on the ground. A contact that reads open ``hold_open`` s in all there
+    is no ground: the foot touched the very edge of the roof (the sphere on the eave's
+    edge line, closed for a moment, then off it; traced in the sim, docs/results.md "The
+    eave with the ground model"). It is ``lost`` (missing, and it stays so when it
+    touches again: an edge that flickers is no foothold), so the gait freezes and the
+    walk stops (``foothold``), and every foot in the air goes straight down from where
+    its frozen swing is, to search for the ground: the robot ends on the five feet that
+    hold, leaning away from the lost one. A foot that holds reads open for moments
+    while it loads (with the sim's FSR model up to 80 % of the first 0.2 s climbing a
+    30 deg face: ``hold_open`` is a trade, docs/results.md). With four or more feet
+    down it is not counted: standing (six feet share the weight, an FSR reads open at
+    the end of a walk) and in a ripple or a wave (4-5 feet down; the sim's FSR then
+    read open 0.17 s on a 4/12 and a 6/12 roof: false stops), where losing one foot
+    leaves three. A read that failed (``contacts`` None) does not get here."""
     if contact:
         return
     ts.open_t[i] += dt

@@ -293,8 +293,9 @@ def test_with_the_ground_model_a_foot_on_the_edge_line_does_not_tip_it_over(robo
     """Seed 2 of the eave walk (it tipped over the edge before the hold check): a rear
     foot lands with its sphere on the roof's very edge line, the contact closes, then
     reads open as the foot takes the load. The hold check (``touchdown.hold_check_s``)
-    finds it lost, the feet in the air go back down, and the walk stops: the same clean
-    stop as a foot that finds nothing."""
+    finds it lost and the walk stops: the same clean stop as a foot that finds nothing.
+    (Here the freeze and the lost flag do it; the feet in the air going down is tested
+    in tests/test_touchdown.py.)"""
     hc = _eave_stop(robot.with_touchdown(enabled=True).with_ground_model(enabled=True),
                     seed=2)
     assert hc.state.td.lost.any()

@@ -426,8 +426,8 @@ def test_a_foot_that_loses_its_contact_as_it_takes_the_load_is_lost(gp):
     tail = w.log[-50:]
     assert all(r["hold"] for r in tail) and len({r["phase"] for r in tail}) == 1
     assert all(not r["support"][0] and r["support"][1:].all() for r in tail)
-    # the feet that were in the air when it was lost went down again, fast, to the
-    # ground they had left (this world's ground: the stance plane)
+    # the feet that were in the air when it was lost went straight down again, fast,
+    # to the ground (this world's ground: the stance plane everywhere)
     air = ~w.log[lost_at]["support"] & (w.log[lost_at]["u"] >= 0.0)
     air[0] = False
     assert air.any()
