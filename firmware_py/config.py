@@ -778,6 +778,20 @@ def _cross_checks(d: Dict[str, Any], errors: List[str]) -> None:
     _check_gait_posture(d, errors)
     _check_foot_sensors(d.get("foot_sensors"), errors)
     _check_ground_model(d, errors)
+    _check_hold(d, errors)
+
+
+def _check_hold(d: Dict[str, Any], errors: List[str]) -> None:
+    """The touch-down hold check trips on ``hold_open_s`` of open contact within the
+    first ``hold_check_s`` of a stance: a longer ``hold_open_s`` could never trip (the
+    check would be off without saying so; ``hold_check_s: 0`` is how to turn it off)."""
+    td = d.get("touchdown") or {}
+    check, open_s = td.get("hold_check_s"), td.get("hold_open_s")
+    if isinstance(check, (int, float)) and isinstance(open_s, (int, float)) \
+            and check > 0 and open_s > check:
+        errors.append("touchdown.hold_open_s: %g s of open contact can never be reached "
+                      "within hold_check_s (%g s); set it at most hold_check_s, or turn the "
+                      "check off with hold_check_s: 0" % (open_s, check))
 
 
 def _check_ground_model(d: Dict[str, Any], errors: List[str]) -> None:

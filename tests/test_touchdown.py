@@ -505,6 +505,18 @@ def test_the_hold_check_counts_open_reads_in_all_while_the_robot_relies_on_the_f
     assert not _hold_check_run(tp, gp, short, tripod).missing.any()
 
 
+def test_a_hold_check_that_can_never_trip_is_a_config_error():
+    """``hold_open_s`` longer than ``hold_check_s`` would turn the check off silently:
+    refused, naming the field; ``hold_check_s: 0`` (off) is accepted."""
+    from hexapod.firmware_py import config
+    d = config.load_yaml_dict()
+    d["touchdown"].update(hold_check_s=0.2, hold_open_s=0.25)
+    with pytest.raises(config.ConfigError, match="touchdown.hold_open_s"):
+        config.parse_robot_config(d)
+    d["touchdown"]["hold_check_s"] = 0.0
+    assert config.parse_robot_config(d).touchdown.hold_check == 0.0
+
+
 def test_controller_names_a_foot_lost_as_it_took_the_load(robot):
     """The fault names the lost foot and why (an edge that held a moment)."""
     def contacts(s):
