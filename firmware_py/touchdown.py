@@ -182,10 +182,14 @@ def plan(tp: TouchdownConfig, ts: TouchdownState, swing_u: np.ndarray, du: float
         return True
     # (whatever this tick's reading: with a failed read the search just waits -- a foot
     # must never go into stance unprobed)
+    # (read as Python values: a foot's own flags are set only after they were read)
+    walking, progress, landed, missing, searching, short, expect = (
+        a.tolist() for a in (legs, swing_u, ts.landed, ts.missing, ts.searching, ts.short,
+                             ts.expect))
     for i in range(6):
-        if legs[i] and swing_u[i] >= 0.0 and not ts.landed[i] and not ts.missing[i] \
-                and not ts.searching[i] and not ts.short[i] and swing_u[i] + du >= 1.0 - 1e-9:
-            if ts.expect[i] < -(tp.reach + tp.range_margin):
+        if walking[i] and progress[i] >= 0.0 and not landed[i] and not missing[i] \
+                and not searching[i] and not short[i] and progress[i] + du >= 1.0 - 1e-9:
+            if expect[i] < -(tp.reach + tp.range_margin):
                 # the ground model knows the ground there and that it is out of this
                 # leg's reach (the bottom of a valley under the middle legs): the foot
                 # waits at its reach, no support, no search, no stop (it is no edge)
@@ -193,7 +197,7 @@ def plan(tp: TouchdownConfig, ts: TouchdownState, swing_u: np.ndarray, du: float
                 continue
             ts.searching[i] = True
             ts.search_t[i] = ts.limit_t[i] = 0.0
-    return bool(ts.searching.any())
+    return any_set(ts.searching)
 
 
 def _liftoff(ts: TouchdownState, swing_u: np.ndarray, legs: np.ndarray) -> None:
@@ -287,7 +291,10 @@ def update(tp: TouchdownConfig, ts: TouchdownState, feet: np.ndarray, swing_u: n
     walking, progress = legs.tolist(), swing_u.tolist()
     # the hold check counts while the robot relies on its stance feet: three or fewer on
     # the ground (a tripod's other set in the air; not a ripple or a wave, not standing)
-    relied = tp.stop_on_missing and count(support_mask(tp, ts, swing_u, legs)) <= 3
+    # (the support mask only while some foot is in its check window: about half the ticks)
+    relied = tp.stop_on_missing and tp.hold_check > 0.0 \
+        and any_set(ts.stance_t < tp.hold_check) \
+        and count(support_mask(tp, ts, swing_u, legs)) <= 3
     dz = ts.dz
     step_v = tp.search_speed * dt
     for i in range(6):
